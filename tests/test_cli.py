@@ -1,0 +1,42 @@
+"""The command line's contract: instant help, one-line errors, exit codes."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from stereoviz.cli import _available_commands
+
+
+def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "stereoviz", *args], capture_output=True, text=True, timeout=timeout
+    )
+
+
+def test_top_level_help_lists_commands() -> None:
+    res = run_cli("--help")
+    assert res.returncode == 0
+    for name, _ in _available_commands():
+        assert name in res.stdout
+
+
+@pytest.mark.parametrize("name", [n for n, _ in _available_commands()])
+def test_every_subcommand_has_help(name: str) -> None:
+    res = run_cli(name, "--help")
+    assert res.returncode == 0, res.stderr
+    assert "usage: stereoviz " + name in res.stdout
+
+
+def test_no_command_prints_help_and_exits_2() -> None:
+    res = run_cli()
+    assert res.returncode == 2
+    assert "usage:" in res.stdout
+
+
+def test_unknown_option_is_usage_error() -> None:
+    res = run_cli("--no-such-flag")
+    assert res.returncode == 2
+    assert "unrecognized arguments" in res.stderr or "invalid choice" in res.stderr
