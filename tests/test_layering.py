@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import pytest
@@ -14,13 +13,7 @@ HEAVY = ("viser", "onnxruntime", "open3d", "mcap", "mcap_ros2", "xgboost")
 
 
 def _modules_after(import_stmt: str) -> set[str]:
-    code = textwrap.dedent(
-        f"""
-        import sys
-        {import_stmt}
-        print("\\n".join(sorted(sys.modules)))
-        """
-    )
+    code = "import sys\n" + import_stmt + '\nprint("\\n".join(sorted(sys.modules)))\n'
     out = subprocess.run(
         [sys.executable, "-c", code], check=True, capture_output=True, text=True
     ).stdout
