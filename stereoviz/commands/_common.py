@@ -1,0 +1,65 @@
+"""Arguments shared by the commands that run the pipeline (process, export, view)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+
+def add_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("pipeline")
+    g.add_argument(
+        "--model", metavar="MODEL.onnx", help="YOLO detector (default: the shipped model)"
+    )
+    g.add_argument(
+        "--models",
+        metavar="DIR",
+        help="depth/size models from `stereoviz calibrate` (default: the shipped ones)",
+    )
+    g.add_argument(
+        "--method",
+        choices=("xgboost", "analytic", "refined"),
+        default="xgboost",
+        help="depth estimation: the paper's XGBoost regression (default), f·B/D, or "
+        "sub-pixel refined disparity",
+    )
+    g.add_argument(
+        "--left-only",
+        action="store_true",
+        help="detect in the left image only (disparity by template matching; half the "
+        "detector cost)",
+    )
+    g.add_argument("--resolution", type=float, default=0.05, help="costmap m/cell (0.05)")
+    g.add_argument(
+        "--inflation-radius", type=float, default=0.55, help="nav2 inflation_radius, m (0.55)"
+    )
+    g.add_argument(
+        "--cost-scaling-factor",
+        type=float,
+        default=10.0,
+        help="nav2 cost_scaling_factor (10.0)",
+    )
+    g.add_argument(
+        "--robot-radius", type=float, default=0.22, help="robot radius for the inscribed cost, m"
+    )
+    g.add_argument(
+        "--rolling", action="store_true", help="rolling-window costmap instead of a global one"
+    )
+
+
+def engine_params(args: argparse.Namespace) -> Any:
+    from stereoviz.engine import EngineParams
+    from stereoviz.errors import ConfigError
+    from stereoviz.pipeline.inflation import InflationParams
+
+    if not args.resolution > 0:
+        raise ConfigError(f"--resolution: expected > 0 m/cell, got {args.resolution}")
+    return EngineParams(
+        resolution=args.resolution,
+        rolling=args.rolling,
+        inflation=InflationParams.from_robot_radius(
+            args.robot_radius,
+            inflation_radius=args.inflation_radius,
+            cost_scaling_factor=args.cost_scaling_factor,
+        ),
+    )
