@@ -54,6 +54,9 @@ DEFAULT_LIDAR_SOURCE = ObstacleLayerParams(
     marking=True,
 )
 DEFAULT_STEREO_SOURCE = DEFAULT_LIDAR_SOURCE
+#: Largest global costmap (cells): 4096² is 200 m square at 5 cm, ~17 MB per layer. A path
+#: needing more (or one wild TF sample) gets a rolling window instead.
+MAX_GLOBAL_CELLS = 4096 * 4096
 
 
 @dataclass(frozen=True)
@@ -135,6 +138,52 @@ class FrameResult:
         return self.layers.grid
 
 
+def _size(image: np.ndarray) -> str:
+    return f"{image.shape[1]}x{image.shape[0]}"
+
+
+def stereo_problems(stereo: Any) -> tuple[str | None, str | None]:
+    """What keeps a ``StereoPair`` from being detected in, and from being estimated.
+
+    Returns ``(image problem, calibration problem)``, each None when there is none: images of
+    different sizes or channel counts, or not 8-bit, cannot go through the detector; a pair
+    whose CameraInfo sizes disagree with its images, or whose projection matrices are not a
+    rectified pair (zero focal length, no ``P``, NaN), cannot be turned into depths. The texts
+    name the frame ids, not the time, so each is reported once per recording."""
+    from stereoviz.pipeline.stereo import StereoRig
+
+    left, right = stereo.left.data, stereo.right.data
+    li, ri = stereo.left_info, stereo.right_info
+    if left.shape != right.shape:
+        return (
+            f"stereo pair {li.frame_id or stereo.left.frame_id!r} / "
+            f"{ri.frame_id or stereo.right.frame_id!r}: left image {_size(left)} "
+            f"{stereo.left.encoding} ({left.shape}) and right image {_size(right)} "
+            f"{stereo.right.encoding} ({right.shape}) differ; such frames are not detected in",
+            None,
+        )
+    if left.dtype != np.uint8:
+        return (
+            f"stereo pair {li.frame_id!r}: expected 8-bit camera images, found "
+            f"{stereo.left.encoding} ({left.dtype}); such frames are not detected in",
+            None,
+        )
+    for side, img, info in (("left", left, li), ("right", right, ri)):
+        # CameraInfo sizes are of the full sensor; binning divides them (REP 104).
+        w = info.width // max(info.binning_x, 1)
+        h = info.height // max(info.binning_y, 1)
+        if info.width and info.height and (w, h) != (img.shape[1], img.shape[0]):
+            return None, (
+                f"{side} image {_size(img)} px but its CameraInfo {info.frame_id!r} is for "
+                f"{w}x{h} px; such frames are detected in but not estimated"
+            )
+    try:
+        StereoRig.from_camera_info(li, ri)
+    except RecordingError as exc:
+        return None, f"{exc}; such frames are detected in but not estimated"
+    return None, None
+
+
 def _yaw_of_optical_axis(camera_pose: np.ndarray) -> float:
     z_axis = camera_pose[:3, 2]
     return math.atan2(float(z_axis[1]), float(z_axis[0]))
@@ -189,14 +238,23 @@ class FrameProcessor:
         timings: dict[str, float] = {}
         stereo = frame.stereo
         t0 = time.perf_counter()
-        left_rgb, right_rgb = stereo.left.data, stereo.right.data
-        if left_rgb.ndim == 2:  # mono/IR: the detector wants three channels
-            left_rgb = np.repeat(left_rgb[..., None], 3, axis=2)
-            right_rgb = np.repeat(right_rgb[..., None], 3, axis=2)
-        if self.left_only:
-            left_dets, right_dets = self.detector.detect(left_rgb), []
-        else:
-            left_dets, right_dets = self.detector.detect_pair(left_rgb, right_rgb)
+        # A frame that cannot be detected in or estimated is noted (once per problem) and
+        # goes on without objects; its LiDAR, poses and the costmaps still count.
+        image_problem, calibration_problem = stereo_problems(stereo)
+        for problem in (image_problem, calibration_problem):
+            if problem is not None:
+                self._note_once(notes, problem)
+        left_dets: list[Detection] = []
+        right_dets: list[Detection] = []
+        if image_problem is None:
+            left_rgb, right_rgb = stereo.left.data, stereo.right.data
+            if left_rgb.ndim == 2:  # mono/IR: the detector wants three channels
+                left_rgb = np.repeat(left_rgb[..., None], 3, axis=2)
+                right_rgb = np.repeat(right_rgb[..., None], 3, axis=2)
+            if self.left_only:
+                left_dets, right_dets = self.detector.detect(left_rgb), []
+            else:
+                left_dets, right_dets = self.detector.detect_pair(left_rgb, right_rgb)
         t1 = time.perf_counter()
         timings["detect_ms"] = (t1 - t0) * 1e3
 
@@ -204,26 +262,32 @@ class FrameProcessor:
             notes, stereo.left_info.frame_id or stereo.left.frame_id, frame.stamp_ns
         )
         robot_pose = self._lookup(notes, p.base_frame, frame.stamp_ns)
-        est = self.estimator.estimate(
-            left_dets,
-            None if self.left_only else right_dets,
-            stereo.left_info,
-            stereo.right_info,
-            left_image=stereo.left.data,
-            right_image=stereo.right.data,
-            fixed_from_camera=camera_pose,
-        )
+        if image_problem is None and calibration_problem is None:
+            est = self.estimator.estimate(
+                left_dets,
+                None if self.left_only else right_dets,
+                stereo.left_info,
+                stereo.right_info,
+                left_image=stereo.left.data,
+                right_image=stereo.right.data,
+                fixed_from_camera=camera_pose,
+            )
+            objects, unmatched_left = list(est.objects), list(est.unmatched_left)
+            unmatched_right = list(est.unmatched_right)
+        else:
+            objects, unmatched_left = [], list(range(len(left_dets)))
+            unmatched_right = list(range(len(right_dets)))
         t2 = time.perf_counter()
         timings["estimate_ms"] = (t2 - t1) * 1e3
 
         cylinders: list[Cylinder] = []
         estimates: list[ObjectEstimate] = []
         if camera_pose is not None:
-            for e in est.objects:
+            for e in objects:
                 cylinders.append(cylinder_from_estimate(e, frame_id=p.fixed_frame, floor_z=0.0))
                 estimates.append(e)
         else:
-            estimates = list(est.objects)
+            estimates = objects
         pts, idx = sample_cylinders(cylinders, p.cylinder_spacing)
         t3 = time.perf_counter()
         timings["cylinders_ms"] = (t3 - t2) * 1e3
@@ -246,9 +310,13 @@ class FrameProcessor:
                 max_range=p.lidar.obstacle_max_range,
             )
             camera_from_fixed = np.linalg.inv(camera_pose)
+        # The comparison sees the LiDAR points the costmap can mark: for a 3-D cloud the
+        # floor and ceiling returns are outside the height gates, as in nav2.
+        z = lidar_pts[:, 2]
+        gated = (z >= p.lidar.min_obstacle_height) & (z <= p.lidar.max_obstacle_height)
         comparison = compare_frame(
             cylinders,
-            lidar_pts[:, :2],
+            lidar_pts[gated, :2],
             view=view,
             estimates=estimates if camera_pose is not None else None,
             ground_truth=self.ground_truth,
@@ -260,8 +328,8 @@ class FrameProcessor:
             left_detections=list(left_dets),
             right_detections=list(right_dets),
             estimates=estimates,
-            unmatched_left=list(est.unmatched_left),
-            unmatched_right=list(est.unmatched_right),
+            unmatched_left=unmatched_left,
+            unmatched_right=unmatched_right,
             cylinders=cylinders,
             obstacle_points=pts,
             obstacle_index=idx,
@@ -285,7 +353,8 @@ class FrameProcessor:
             obs = scan_observation(lidar, t, self.params.lidar)
             return np.asarray(obs.points, dtype=np.float32), np.asarray(obs.origin)
         xyz = np.asarray(lidar.xyz, dtype=np.float64)
-        xyz = xyz[np.isfinite(xyz).all(axis=1)]
+        # Organised clouds mark missing returns as NaN (Velodyne) or as (0, 0, 0) (Ouster).
+        xyz = xyz[np.isfinite(xyz).all(axis=1) & xyz.any(axis=1)]
         return transform_points(t, xyz).astype(np.float32), t[:3, 3].copy()
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from stereoviz.engine import (
+    MAX_GLOBAL_CELLS,
     CostmapTimeline,
     EngineParams,
     FrameProcessor,
@@ -24,7 +26,7 @@ from stereoviz.engine import (
     resolve_fixed_frame,
     robot_path,
 )
-from stereoviz.errors import ConfigError, RecordingError
+from stereoviz.errors import ConfigError, RecordingError, RecordingWarning
 from stereoviz.pipeline.costmap import LAYER_NAMES, CostmapLayers, diff_to_costs, to_occupancy_grid
 from stereoviz.pipeline.stereo import StereoRig
 from stereoviz.pipeline.transforms import TransformError, invert_transform, transform_points
@@ -124,7 +126,20 @@ def build_processor(
         left_only=left_only,
     )
     path = robot_path(tf, stamps[:: max(1, len(stamps) // 200)] + [stamps[-1]], params)
-    timeline = CostmapTimeline(grid_for_path(path, params), params)
+    grid = grid_for_path(path, params)
+    if not params.rolling and grid.width * grid.height > MAX_GLOBAL_CELLS:
+        # A path this long (or one wild TF sample) would need gigabytes of global grid.
+        warnings.warn(
+            f"{recording.path}: the robot's path spans {grid.width * params.resolution:.0f} x "
+            f"{grid.height * params.resolution:.0f} m, a global costmap of {grid.width} x "
+            f"{grid.height} cells (cap {MAX_GLOBAL_CELLS}); using a rolling window of "
+            f"{params.rolling_size_m} m instead",
+            RecordingWarning,
+            stacklevel=2,
+        )
+        params = params.with_(rolling=True)
+        grid = grid_for_path(path, params)
+    timeline = CostmapTimeline(grid, params)
     return processor, timeline
 
 
@@ -340,6 +355,7 @@ def export_at(
     progress: bool = True,
     detector: Any = None,
     on_progress: Callable[[int], None] | None = None,
+    overrides: dict[str, str] | None = None,
 ) -> list[Any]:
     """The costmap the robot had at ``at_s`` seconds into the recording, exported (PGM/YAML,
     PNG, NPY, JSON per layer) under ``out_dir``. Returns the ``SnapshotFiles`` per layer."""
@@ -351,7 +367,7 @@ def export_at(
             raise ConfigError(f"--layer: expected one of {', '.join(LAYER_NAMES)}, got {name!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with Recording(input_path) as rec:
+    with Recording(input_path, overrides=overrides) as rec:
         at_ns = _parse_time(rec, at_s)
         processor, timeline = build_processor(
             rec,

@@ -7,6 +7,14 @@ from typing import Any
 
 
 def add_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--topic",
+        action="append",
+        default=[],
+        metavar="ROLE=TOPIC",
+        help="override topic discovery, e.g. lidar=/front/scan or left_image=/cam0/image_raw "
+        "(repeatable; roles as in `stereoviz info`)",
+    )
     g = parser.add_argument_group("pipeline")
     g.add_argument(
         "--model", metavar="MODEL.onnx", help="YOLO detector (default: the shipped model)"
@@ -45,18 +53,52 @@ def add_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--rolling", action="store_true", help="rolling-window costmap instead of a global one"
     )
+    g.add_argument(
+        "--min-obstacle-height",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="nav2 min_obstacle_height for both sources (0.0; ~0.05 for a 3-D LiDAR's floor)",
+    )
+    g.add_argument(
+        "--max-obstacle-height",
+        type=float,
+        default=2.0,
+        metavar="M",
+        help="nav2 max_obstacle_height for both sources (2.0)",
+    )
+
+
+def topic_overrides(args: argparse.Namespace) -> dict[str, str]:
+    from stereoviz.io.discovery import parse_topic_overrides
+
+    return parse_topic_overrides(args.topic)
 
 
 def engine_params(args: argparse.Namespace) -> Any:
-    from stereoviz.engine import EngineParams
+    from dataclasses import replace
+
+    from stereoviz.engine import DEFAULT_LIDAR_SOURCE, EngineParams
     from stereoviz.errors import ConfigError
     from stereoviz.pipeline.inflation import InflationParams
 
     if not args.resolution > 0:
         raise ConfigError(f"--resolution: expected > 0 m/cell, got {args.resolution}")
+    if not args.min_obstacle_height < args.max_obstacle_height:
+        raise ConfigError(
+            f"--min-obstacle-height {args.min_obstacle_height}: expected below "
+            f"--max-obstacle-height {args.max_obstacle_height}"
+        )
+    source = replace(
+        DEFAULT_LIDAR_SOURCE,
+        min_obstacle_height=args.min_obstacle_height,
+        max_obstacle_height=args.max_obstacle_height,
+    )
     return EngineParams(
         resolution=args.resolution,
         rolling=args.rolling,
+        lidar=source,
+        stereo=source,
         inflation=InflationParams.from_robot_radius(
             args.robot_radius,
             inflation_radius=args.inflation_radius,

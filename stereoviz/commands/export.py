@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from stereoviz.commands._common import add_pipeline_arguments, engine_params
+from stereoviz.commands._common import add_pipeline_arguments, engine_params, topic_overrides
 
 HELP = "export the costmap the robot had at a time: map_server PGM+YAML, PNG, NPY, JSON"
 
@@ -37,6 +37,7 @@ def run(args: argparse.Namespace) -> int:
         models_dir=args.models,
         method=args.method,
         progress=not args.quiet,
+        overrides=topic_overrides(args),
     )
     for f in files:
         for path in (f.yaml, f.pgm, f.raw_yaml, f.raw_pgm, f.png, f.npy, f.json):

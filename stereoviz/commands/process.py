@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from stereoviz.commands._common import add_pipeline_arguments, engine_params
+from stereoviz.commands._common import add_pipeline_arguments, engine_params, topic_overrides
 
 HELP = "run detection, estimation and costmaps over a recording; write an annotated MCAP"
 
@@ -50,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
         method=args.method,
         left_only=args.left_only,
         progress=not args.quiet,
+        overrides=topic_overrides(args),
     )
     stages = ", ".join(f"{k[:-3]} {v:.1f}" for k, v in summary.stage_ms.items())
     print(

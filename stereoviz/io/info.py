@@ -18,6 +18,7 @@ from datetime import datetime, timezone
 
 from stereoviz.errors import RecordingError, RecordingWarning
 from stereoviz.io.mcap_reader import Recording
+from stereoviz.io.rectified import calibration_problem, rectification_report
 from stereoviz.io.ros_decode import normalize_schema
 from stereoviz.types import CameraInfo, ImageFrame, LaserScan, PointCloud, TopicInfo
 
@@ -44,6 +45,9 @@ class StereoSummary:
     baseline_from: str = ""
     left_frame: str = ""
     right_frame: str = ""
+    left_rectification: str = ""
+    right_rectification: str = ""
+    calibration_problem: str | None = None
 
 
 @dataclass(frozen=True)
@@ -128,6 +132,8 @@ def _stereo(rec: Recording) -> tuple[StereoSummary | None, str | None]:
         baseline = _tf_baseline(rec, li.frame_id, ri.frame_id)
         source = "tf" if baseline is not None else ""
     info = li if isinstance(li, CameraInfo) else None
+    infos = (info, ri if isinstance(ri, CameraInfo) else None)
+    rect = rectification_report(tm.left_image, tm.right_image, *infos)
     # Intrinsics of the rectified image (P) when given, else of the raw one (K).
     m = None if info is None else (info.P[:, :3] if info.P[0, 0] else info.K)
     return (
@@ -147,6 +153,9 @@ def _stereo(rec: Recording) -> tuple[StereoSummary | None, str | None]:
             baseline_from=source,
             left_frame=info.frame_id if info else "",
             right_frame=ri.frame_id if isinstance(ri, CameraInfo) else "",
+            left_rectification=rect[0].describe(),
+            right_rectification=rect[1].describe(),
+            calibration_problem=calibration_problem(tm.left_image, tm.right_image, *infos),
         ),
         None,
     )
@@ -347,6 +356,14 @@ def format_text(report: InfoReport) -> str:
         else:
             base = "baseline unknown (right P[0,3] is 0 and TF has no link between the cameras)"
         out.append(f"            {size}, {fx}, {base}")
+        for topic, how in (
+            (s.left_image, s.left_rectification),
+            (s.right_image, s.right_rectification),
+        ):
+            if how:
+                out.append(f"            {topic}: {how}")
+        if s.calibration_problem:
+            out.append(f"            calibration problem: {s.calibration_problem}")
         if r.sync is not None:
             out.append(
                 f"            {r.sync['paired']} pairs, {r.sync['unpaired_left']} unpaired left, "

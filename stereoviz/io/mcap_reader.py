@@ -23,6 +23,7 @@ simulation may be sim time while log times are wall time).
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import io
 import os
@@ -264,6 +265,7 @@ class Recording:
         self._topics: list[TopicInfo] | None = None
         self._topic_map: TopicMap | None = None
         self._frames: FrameStream | None = None
+        self._rectifier: Any = None  # stereoviz.io.rectified.StereoRectifier, made on first use
         self._summary = self._load_summary()
 
     # -- lifetime -------------------------------------------------------------------------
@@ -872,7 +874,10 @@ class Recording:
 
                 self._decoder_factory = DecoderFactory()
             try:
-                decoder = self._decoder_factory.decoder_for(ch.message_encoding, schema)
+                # The vendored ros2msg parser also prints its complaint to stderr; the warning
+                # below says it once, in our words.
+                with contextlib.redirect_stderr(io.StringIO()):
+                    decoder = self._decoder_factory.decoder_for(ch.message_encoding, schema)
             except Exception as exc:  # the ros2msg parser raises assorted types
                 self._note(f"skipping {ch.topic}: its {schema.name} schema does not parse ({exc})")
         self._decoders[cid] = decoder
@@ -924,7 +929,12 @@ class Recording:
     def _convert(self, ch: Channel, schema: Schema, log_time: int, msg: Any) -> object:
         static = ch.topic.endswith("tf_static") or ch.topic == self._overrides.get("tf_static")
         return ros_decode.convert(
-            schema.name, msg, topic=ch.topic, log_time_ns=log_time, static_tf=static
+            schema.name,
+            msg,
+            topic=ch.topic,
+            log_time_ns=log_time,
+            static_tf=static,
+            note=self._note,
         )
 
     def messages(
@@ -977,6 +987,7 @@ class Recording:
                 first_info=first_info,
                 warn=self._fail,
                 span=(self.start_ns, self.end_ns),
+                note=self._note,
             )
         return self._frames
 
@@ -987,7 +998,6 @@ class Recording:
             raise ValueError(f"side: expected 'left' or 'right', got {side!r}")
         return self._frame_stream().camera_info(side)
 
-
     def frames(
         self,
         start_ns: int | None = None,
@@ -996,6 +1006,7 @@ class Recording:
         tolerance_ns: int | None = None,
         lidar_max_dt_ns: int = DEFAULT_LIDAR_MAX_DT_NS,
         odom_max_dt_ns: int = DEFAULT_ODOM_MAX_DT_NS,
+        rectify: bool = True,
     ) -> Iterator[SensorFrame]:
         """Synchronised frames with ``start_ns <= stamp < end_ns`` (header stamps), in order.
 
@@ -1004,9 +1015,20 @@ class Recording:
         latest seen per side. Streaming: a few frames of look-ahead, nothing more is held.
         Seeking to ``start_ns`` reads from shortly before it, not from the start. A missing
         stereo pair raises RecordingError (at the call) listing the image topics present.
+        ``rectify``: raw image topics (CameraInfo with distortion or ``R`` ≠ I) come rectified,
+        with CameraInfo ``D = 0, R = I, K = P[:, :3]`` (:mod:`stereoviz.io.rectified`; a
+        calibration that cannot be used raises RecordingError at the call); False: as recorded.
         """
         tol = DEFAULT_TOLERANCE_NS if tolerance_ns is None else int(tolerance_ns)
-        return self._frame_stream().frames(start_ns, end_ns, tol, lidar_max_dt_ns, odom_max_dt_ns)
+        frames = self._frame_stream().frames(start_ns, end_ns, tol, lidar_max_dt_ns, odom_max_dt_ns)
+        if not rectify:
+            return frames
+        if self._rectifier is None:
+            from stereoviz.io.rectified import StereoRectifier
+
+            self._rectifier = StereoRectifier.for_recording(self)
+        first = (self.first_camera_info("left"), self.first_camera_info("right"))
+        return self._rectifier.frames(frames, first)
 
     def frame_stamps(self, *, tolerance_ns: int | None = None) -> list[int]:
         """Header stamps (ns) of every stereo pair, sorted: one light pass over the two image
@@ -1037,15 +1059,22 @@ class Recording:
 
     def tf_buffer(self) -> Any:
         """A :class:`stereoviz.pipeline.transforms.TfBuffer` holding :meth:`transforms`.
-        A link that would close a loop is skipped with a RecordingWarning."""
+        A transform the buffer rejects (a link that would close a loop, a NaN/inf value, a
+        zero quaternion) is skipped; one RecordingWarning per link says how many and why."""
         from stereoviz.pipeline.transforms import TfBuffer, TransformError
 
         buf = TfBuffer()
+        skipped: dict[tuple[str, str, type], tuple[int, str]] = {}
         for t in self.transforms():
             try:
                 buf.add(t)
             except TransformError as exc:
-                self._note(f"TF: {exc}")
+                key = (t.parent, t.child, type(exc))
+                n, first = skipped.get(key, (0, str(exc)))
+                skipped[key] = (n + 1, first)
+        for (parent, child, _), (n, first) in skipped.items():
+            more = "" if n == 1 else f"skipped {n} transforms {parent} -> {child}; the first: "
+            self._note(f"TF: {more}{first}")
         return buf
 
     def ground_truth(self) -> list[GroundTruthObject]:
