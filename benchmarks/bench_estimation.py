@@ -7,19 +7,25 @@ per second for cylinders at 2 cm. Figures are medians of repeats after a warm-up
 ``--targets`` instead compares the regression targets the models could learn (the measurement
 behind the choice documented in ``stereoviz/models/regressor.py``).
 
-    .venv/bin/python benchmarks/bench_estimation.py [--targets]
+    .venv/bin/python benchmarks/bench_estimation.py [--targets] [--quick] [--json OUT.json]
+
+``--quick``: a tenth of the repeats (CI smoke); ``--json OUT``: also write the figures as JSON.
 """
 
 from __future__ import annotations
 
+import json
 import statistics
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from stereoviz.models.regressor import DepthModel, Estimator, SizeModel
+from stereoviz.models.estimator import Estimator
+from stereoviz.models.regressor import DepthModel, SizeModel
 from stereoviz.pipeline.cylinders import sample_cylinders
 from stereoviz.pipeline.matching import pair_detections
 from stereoviz.pipeline.stereo import StereoRig, corner_disparities, refine_disparity
@@ -36,7 +42,7 @@ def camera_info(right: bool) -> CameraInfo:
     return CameraInfo(0, "cam", 640, 480, "plumb_bob", np.zeros(5), p[:, :3], np.eye(3), p)
 
 
-def median_us(fn: Callable[[], object], repeats: int = 300, warmup: int = 30) -> float:
+def _median_us(fn: Callable[[], object], repeats: int = 300, warmup: int = 30) -> float:
     for _ in range(warmup):
         fn()
     times = []
@@ -64,7 +70,14 @@ def frame(n: int, rng: np.random.Generator) -> tuple[list[Detection], list[Detec
     return left, [right[i] for i in order]
 
 
-def main() -> None:
+def main(quick: bool = False) -> dict[str, Any]:
+    """Print the figures; return them (µs unless the key says otherwise)."""
+    scale = 10 if quick else 1
+
+    def median_us(fn: Callable[[], object], repeats: int = 300, warmup: int = 30) -> float:
+        return _median_us(fn, max(repeats // scale, 3), max(warmup // scale, 1))
+
+    result: dict[str, Any] = {"per_frame": []}
     rng = np.random.default_rng(0)
     z = rng.uniform(0.5, 10.0, 3000)
     d = RIG.focal_baseline / z * 1.02 + rng.normal(0, 0.3, 3000)
@@ -91,6 +104,10 @@ def main() -> None:
             f"{n:7d} {t_pair:8.0f} {t_eq1:6.0f} {t_depth:10.0f} {t_size:9.0f} {t_all:11.0f}"
             f"   ({len(m.pairs)} paired)"
         )
+        result["per_frame"].append(
+            {"objects": n, "paired": len(m.pairs), "pairing_us": t_pair, "eq1_us": t_eq1,
+             "depth_xgb_us": t_depth, "size_xgb_us": t_size, "estimate_us": t_all}
+        )  # fmt: skip
 
     # NCC refinement of one 60x120 px box, seeded (±6 px) and left-only (whole range).
     yy, xx = np.mgrid[0:480, 0:640].astype(np.float32)
@@ -130,6 +147,7 @@ def main() -> None:
     )
     t_tf = median_us(lambda: buf.lookup("odom", "cam", 12_345_678_901))
     print(f"TF lookup odom <- cam (1 dynamic + 1 static link, 3000 samples): {t_tf:.0f} µs")
+    result.update(ncc_seeded_us=t_seed, ncc_full_us=t_full, tf_lookup_us=t_tf)
 
     cyls = [Cylinder(center=np.array([k, 0.0, 0.0]), radius=0.3, height=1.7) for k in range(20)]
     points, _ = sample_cylinders(cyls, 0.02)
@@ -138,6 +156,14 @@ def main() -> None:
         f"cylinders: 20 x (r 0.3 m, h 1.7 m) at 2 cm = {len(points)} points in "
         f"{t_cyl / 1000:.2f} ms -> {len(points) / t_cyl:.1f} M points/s"
     )
+    result["cylinders"] = {
+        "cylinders": len(cyls),
+        "spacing_m": 0.02,
+        "points": int(len(points)),
+        "ms": t_cyl / 1000,
+        "mpoints_per_s": len(points) / t_cyl,
+    }
+    return result
 
 
 def compare_targets() -> None:
@@ -149,7 +175,8 @@ def compare_targets() -> None:
     from stereoviz.pipeline.stereo import polynomial_features
 
     rng = np.random.default_rng(1)
-    params = {**DEFAULT_PARAMS, "nthread": 2}
+    # The comparison behind the regressor docstring's figures was made with squared error.
+    params = {**DEFAULT_PARAMS, "objective": "reg:squarederror", "nthread": 2}
     fb = RIG.focal_baseline
 
     def disparities(n: int, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
@@ -202,7 +229,10 @@ def compare_targets() -> None:
 
 
 if __name__ == "__main__":
-    if "--targets" in sys.argv[1:]:
+    argv = sys.argv[1:]
+    if "--targets" in argv:
         compare_targets()
     else:
-        main()
+        figures = main(quick="--quick" in argv)
+        if "--json" in argv:
+            Path(argv[argv.index("--json") + 1]).write_text(json.dumps(figures, indent=1))

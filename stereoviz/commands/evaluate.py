@@ -110,6 +110,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--max-occlusion: expected 0…1, found {args.max_occlusion}")
     if not 0.0 < args.iou <= 1.0:
         raise ConfigError(f"--iou: expected 0 < IoU <= 1, found {args.iou}")
+    if args.boxes == "gt" and args.detector:
+        raise ConfigError("--detector: only used with --boxes detector; found --boxes gt")
     from stereoviz.io.mcap_reader import Recording
 
     for path in args.recordings:  # a bad path fails before the detector loads
@@ -119,8 +121,6 @@ def run(args: argparse.Namespace) -> int:
         from stereoviz.models.detector import Detector
 
         detector = Detector(args.detector, conf=args.conf)
-    elif args.detector:
-        raise ConfigError("--detector: only used with --boxes detector; found --boxes gt")
     progress, tty = _progress()
     report = evaluate_recording(
         args.recordings,
