@@ -26,6 +26,7 @@ COMMANDS: tuple[str, ...] = (
     "simulate",
     "detect",
     "evaluate",
+    "evaluate_detector",
     "calibrate",
     "train_detector",
 )

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Trains the shipped detector from scratch: simulated, domain-randomised data -> YOLOv8n -> ONNX.
+# Needs the training extra in its own environment (Ultralytics is AGPL-3.0, never a run-time
+# dependency):
+#   python3 -m venv .venv-train && .venv-train/bin/pip install torch torchvision && \
+#   .venv-train/bin/pip install -e '.[train]'
+# Usage: scripts/train_detector.sh [PYTHON_WITH_ULTRALYTICS] [EPOCHS] [COUNT]
+# On a GPU (--device 0) the default 60 epochs over 2400 images take a few minutes; on 2 CPU
+# cores one epoch over 2400 images at imgsz 384 takes ~10 minutes.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY="${1:-.venv-train/bin/python}"
+EPOCHS="${2:-60}"
+COUNT="${3:-2400}"
+DEVICE="${DEVICE:-cpu}"
+mkdir -p build
+"$PY" -m stereoviz simulate --dataset detector -o build/detector_dataset --count "$COUNT" --seed 0
+"$PY" -m stereoviz train-detector build/detector_dataset/data.yaml -o stereoviz/assets/detector.onnx \
+  --model yolov8n.yaml --imgsz 384 --export-imgsz 288 384 --epochs "$EPOCHS" --batch 16 --seed 0 \
+  --device "$DEVICE" --project build/detector_runs --name yolov8n
