@@ -218,17 +218,21 @@ class FrameProcessor:
         self.left_only = left_only
         self._warned: set[str] = set()
 
-    def _note_once(self, notes: list[str], text: str) -> None:
+    def _note_once(self, notes: list[str], text: str, key: str | None = None) -> None:
+        """Note ``text`` for this frame; warn once per ``key`` (default: the text)."""
         notes.append(text)
-        if text not in self._warned:
-            self._warned.add(text)
+        key = text if key is None else key
+        if key not in self._warned:
+            self._warned.add(key)
             warnings.warn(text, RecordingWarning, stacklevel=3)
 
     def _lookup(self, notes: list[str], source: str, stamp_ns: int) -> np.ndarray | None:
         try:
             return self.tf.lookup(self.params.fixed_frame, source, stamp_ns)
         except TransformError as exc:
-            self._note_once(notes, f"TF {self.params.fixed_frame} <- {source}: {exc}")
+            # The text names the stamp; warn once per link and kind of failure, not per frame.
+            link = f"TF {self.params.fixed_frame} <- {source}"
+            self._note_once(notes, f"{link}: {exc}", key=f"{link}: {type(exc).__name__}")
             return None
 
     def perceive(self, frame: Any) -> Perception:
@@ -375,6 +379,8 @@ class CostmapTimeline:
         self.reset(grid)
 
     def reset(self, grid: GridSpec | None = None, params: EngineParams | None = None) -> None:
+        """Forget every frame (and optionally change the grid or parameters)."""
+        self._perceptions = []
         if grid is not None:
             self._grid = grid
         if params is not None:
