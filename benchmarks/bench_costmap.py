@@ -1,6 +1,7 @@
 """Costmap timings: obstacle-layer updates per scan and full re-inflation per grid size.
 
-Run: ``.venv/bin/python benchmarks/bench_costmap.py`` (``--repeat N`` for more samples).
+Run: ``.venv/bin/python benchmarks/bench_costmap.py`` (``--repeat N`` for more samples;
+``--sizes 200,500`` for other grids; ``--json OUT`` also writes the figures as JSON).
 Prints medians (ms) after warm-up runs, and the best run; no assertions (the inflation
 results are checked equal to the scipy baseline before timing). The inflation table also times two
 baselines on the same grids in the same run: a straightforward scipy implementation
@@ -14,11 +15,14 @@ Targets from the issue: full re-inflation of 1000 x 1000 <= 5 ms and 200 x 200 <
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import platform
 import statistics
 import time
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -139,7 +143,8 @@ def room_scan_points(n_rays: int, seed: int = 0) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 
-def bench_obstacle_layer(repeat: int) -> None:
+def bench_obstacle_layer(repeat: int) -> list[dict[str, Any]]:
+    rows = []
     grid = GridSpec(RESOLUTION, 400, 400, -10.0, -10.0)
     print("\nObstacle layer: clear (ray trace) + mark one scan, 20 m x 20 m grid at 5 cm")
     print(f"{'rays':>6} {'raytrace range':>15} {'median ms':>10} {'best ms':>8} {'cells':>7}")
@@ -154,9 +159,15 @@ def bench_obstacle_layer(repeat: int) -> None:
             med, best = timings_ms(repeat * 4, update_obstacle_layer, layer, origin, pts, params)
             traced = int(np.count_nonzero(layer.costs != NO_INFORMATION))
             print(f"{n_rays:>6} {raytrace:>13.1f} m {med:>10.3f} {best:>8.3f} {traced:>7}")
+            rows.append(
+                {"rays": n_rays, "raytrace_m": raytrace, "median_ms": med, "best_ms": best,
+                 "cells": traced}
+            )  # fmt: skip
+    return rows
 
 
-def bench_inflation(repeat: int, sizes: tuple[int, ...]) -> None:
+def bench_inflation(repeat: int, sizes: tuple[int, ...]) -> list[dict[str, Any]]:
+    rows = []
     print("\nFull re-inflation (inscribed 0.098 m = nav2 default robot, csf 10), warehouse maps")
     print(
         f"{'grid':>11} {'radius':>7} {'ours ms':>9} {'(best)':>8} {'scipy ms':>9} {'ratio':>7} "
@@ -176,20 +187,32 @@ def bench_inflation(repeat: int, sizes: tuple[int, ...]) -> None:
                 f"{n:>5} x{n:>5} {radius:>6.2f}m {ours:>9.3f} {best:>8.3f} {base:>9.2f} "
                 f"{base / ours:>6.1f}x {edt:>11.2f} {edt / ours:>6.1f}x"
             )
+            rows.append(
+                {"grid": n, "radius_m": radius, "median_ms": ours, "best_ms": best,
+                 "scipy_ms": base, "cv2_edt_ms": edt}
+            )  # fmt: skip
+    return rows
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=20, help="timed runs per case (default 20)")
     ap.add_argument("--quick", action="store_true", help="skip the 2000 x 2000 grid")
+    ap.add_argument("--sizes", help="grid sizes, comma-separated (default 200,500,1000,2000)")
+    ap.add_argument("--json", type=Path, help="also write the figures as JSON here")
     args = ap.parse_args()
     print(
         f"python {platform.python_version()}, numpy {np.__version__}, opencv {cv2.__version__}, "
         f"cv2 threads {cv2.getNumThreads()}, {platform.processor() or platform.machine()}"
     )
-    bench_obstacle_layer(args.repeat)
+    layer = bench_obstacle_layer(args.repeat)
     sizes = (200, 500, 1000) if args.quick else (200, 500, 1000, 2000)
-    bench_inflation(args.repeat, sizes)
+    if args.sizes:
+        sizes = tuple(int(v) for v in args.sizes.split(","))
+    inflation = bench_inflation(args.repeat, sizes)
+    if args.json:
+        result = {"repeat": args.repeat, "obstacle_layer": layer, "inflation": inflation}
+        args.json.write_text(json.dumps(result, indent=1))
 
 
 if __name__ == "__main__":

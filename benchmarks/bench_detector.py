@@ -1,6 +1,6 @@
 """Detector speed on one 640x480 stereo pair: ms/pair in batched, sequential and parallel modes.
 
-    .venv/bin/python benchmarks/bench_detector.py [--model MODEL.onnx] [--repeat 30]
+    .venv/bin/python benchmarks/bench_detector.py [--model MODEL.onnx] [--repeat 30] [--json OUT]
 
 Prints, per mode, the median and best wall time over ``--repeat`` pairs after ``--warmup`` pairs,
 the median CPU time of the process (all threads; less sensitive to other load on the machine),
@@ -19,6 +19,7 @@ NMS, as on a busy scene. The line "model:" says which one ran.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import sys
@@ -215,6 +216,7 @@ def main() -> int:
     ap.add_argument("--warmup", type=int, default=5)
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--modes", default="batched,sequential,parallel")
+    ap.add_argument("--json", type=Path, help="also write the figures as JSON here")
     args = ap.parse_args()
 
     tmp = tempfile.TemporaryDirectory()
@@ -237,11 +239,13 @@ def main() -> int:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"pair: 640x480 RGB, left + right; load average {load:.2f} on {os.cpu_count()} cores")
     dets = {}
+    skipped = {}
     for mode in args.modes.split(","):
         try:
             dets[mode] = Detector(model, mode=mode, threads=args.threads)  # type: ignore[arg-type]
         except Exception as exc:  # e.g. batched on a batch-1 export
             print(f"{mode:<11} skipped: {exc}")
+            skipped[mode] = str(exc)
     results = bench(dets, pair, args.warmup, args.repeat)
     print(
         f"{'mode':<11} {'ms/pair':>8} {'best':>7} {'cpu ms':>7} {'pre':>7} {'infer':>7} "
@@ -260,6 +264,23 @@ def main() -> int:
         "turns; pre = letterbox + "
         "tensor, post = decode + NMS + scaling)"
     )
+    if args.json:
+        result = {
+            "model": label,
+            "shipped": args.model is None and default_model_path().is_file(),
+            "input_hw": list(probe.input_size),
+            "batch": probe.batch,
+            "end2end": probe.end2end,
+            "classes": len(probe.names),
+            "threads": probe.threads,
+            "auto_mode": probe.mode,
+            "repeat": args.repeat,
+            "warmup": args.warmup,
+            "load_average": load,
+            "modes": results,
+            "skipped": skipped,
+        }
+        args.json.write_text(json.dumps(result, indent=1))
     tmp.cleanup()
     return 0
 

@@ -433,6 +433,30 @@ def _mark(costmap: Costmap2D, origin: np.ndarray, pts: np.ndarray, p: ObstacleLa
     costmap.costs[my[valid], mx[valid]] = LETHAL_OBSTACLE
 
 
+def _one_point_per_cell(
+    grid: GridSpec, origin: np.ndarray, pts: np.ndarray, p: ObstacleLayerParams
+) -> np.ndarray:
+    """The height-gated points reduced to the one nearest the sensor in each on-map cell.
+
+    Clearing traces the same ray for every point of a cell and marking sets the cell, so with
+    ``obstacle_min_range == 0`` the nearest point decides both exactly: it passes the
+    ``obstacle_max_range`` gate whenever any point of the cell does. A dense cloud (the stereo
+    cylinders: ~9,000 points in ~200 cells) then costs one ray per cell. Off-map points are kept.
+    """
+    if len(pts) < 2 or p.obstacle_min_range > 0:
+        return pts
+    mx, my, valid = grid.world_to_map(pts[:, 0], pts[:, 1])
+    if not valid.any():
+        return pts
+    on = pts[valid]
+    d2 = np.sum(np.square(on - origin), axis=1)
+    cell = my[valid] * grid.width + mx[valid]
+    order = np.lexsort((d2, cell))  # by cell, nearest first
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = cell[order][1:] != cell[order][:-1]
+    return np.concatenate([on[order[first]], pts[~valid]])
+
+
 def apply_observations(
     costmap: Costmap2D, observations: Iterable[Observation] | Observation
 ) -> None:
@@ -443,7 +467,11 @@ def apply_observations(
     """
     if isinstance(observations, Observation):
         observations = [observations]
-    obs = [(o, _origin(o), _gated_points(o)) for o in observations]
+    obs = [
+        (o, origin, _one_point_per_cell(costmap.grid, origin, _gated_points(o), o.params))
+        for o in observations
+        for origin in (_origin(o),)
+    ]
     for o, origin, pts in obs:
         if o.params.clearing:
             _raytrace_freespace(costmap, origin, pts, o.params)
