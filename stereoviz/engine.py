@@ -504,8 +504,9 @@ def resolve_fixed_frame(tf: TfBuffer, params: EngineParams) -> EngineParams:
     for candidate in ("odom", "map", "world"):
         if candidate in frames and tf.can_transform(candidate, params.base_frame, None):
             return params.with_(fixed_frame=candidate)
+    tried = list(dict.fromkeys([params.fixed_frame, "odom", "map", "world"]))
     raise RecordingError(
-        f"TF: no fixed frame ({params.fixed_frame!r}, 'odom', 'map') above "
+        f"TF: no fixed frame ({', '.join(repr(f) for f in tried)}) above "
         f"{params.base_frame!r}; frames: {sorted(frames)}"
     )
 

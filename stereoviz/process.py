@@ -152,7 +152,7 @@ def _parse_time(recording: Any, value: float | None) -> int | None:
     """
     if value is None:
         return None
-    if value < 0 or value > recording.duration_s + 1e-9:
+    if not 0 <= value <= recording.duration_s + 1e-9:  # NaN fails too
         raise ConfigError(
             f"time {value} s: expected 0 … {recording.duration_s:.3f} s (the recording's span)"
         )
@@ -283,6 +283,8 @@ def process_recording(
     inp, out = Path(input_path), Path(output_path)
     if inp.resolve() == out.resolve():
         raise ConfigError(f"{out}: the output must not be the input recording")
+    if start_s is not None and end_s is not None and not end_s > start_s:
+        raise ConfigError(f"--end {end_s} s: expected after --start {start_s} s")
     summary = ProcessSummary()
     t_start = time.perf_counter()
     with Recording(inp, overrides=overrides) as rec:
@@ -366,7 +368,8 @@ def export_at(
         if name not in LAYER_NAMES:
             raise ConfigError(f"--layer: expected one of {', '.join(LAYER_NAMES)}, got {name!r}")
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: expected a folder for the exported files, found a file")
     with Recording(input_path, overrides=overrides) as rec:
         at_ns = _parse_time(rec, at_s)
         processor, timeline = build_processor(
@@ -394,6 +397,10 @@ def export_at(
                 on_progress(n)
         bar.close()
         layers = timeline.layers_now()
+        try:  # only now: a run that fails earlier leaves no empty folder behind
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(f"{out}: cannot create the export folder ({exc.strerror})") from None
         files = []
         for name in layer_names:
             files.append(

@@ -76,12 +76,23 @@ def topic_overrides(args: argparse.Namespace) -> dict[str, str]:
 
 
 def engine_params(args: argparse.Namespace) -> Any:
+    import math
     from dataclasses import replace
 
     from stereoviz.engine import DEFAULT_LIDAR_SOURCE, EngineParams
     from stereoviz.errors import ConfigError
     from stereoviz.pipeline.inflation import InflationParams
 
+    for flag, value in (
+        ("--resolution", args.resolution),
+        ("--inflation-radius", args.inflation_radius),
+        ("--cost-scaling-factor", args.cost_scaling_factor),
+        ("--robot-radius", args.robot_radius),
+        ("--min-obstacle-height", args.min_obstacle_height),
+        ("--max-obstacle-height", args.max_obstacle_height),
+    ):
+        if not math.isfinite(value):
+            raise ConfigError(f"{flag}: expected a finite number, got {value}")
     if not args.resolution > 0:
         raise ConfigError(f"--resolution: expected > 0 m/cell, got {args.resolution}")
     if not args.min_obstacle_height < args.max_obstacle_height:

@@ -34,8 +34,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import math
+
+    from stereoviz.errors import ConfigError
     from stereoviz.process import process_recording
 
+    if not (math.isfinite(args.costmap_rate) and args.costmap_rate > 0):
+        raise ConfigError(f"--costmap-rate: expected a rate > 0 Hz, got {args.costmap_rate}")
     summary = process_recording(
         args.recording,
         args.output,

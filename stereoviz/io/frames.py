@@ -16,12 +16,13 @@ header stamp works even when the sensors' clock (sim time) is not the recorder's
 from __future__ import annotations
 
 import bisect
+import warnings
 from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from stereoviz.errors import RecordingError
+from stereoviz.errors import RecordingError, RecordingWarning
 from stereoviz.io import ros_decode
 from stereoviz.pipeline.sync import DEFAULT_TOLERANCE_NS, NearestBuffer, StereoPairer, pair_stereo
 from stereoviz.types import (
@@ -268,7 +269,8 @@ class FrameStream:
     ``decoded(topics, start_log_ns)`` yields ``(topic, schema, log_time, ROS message)`` in log
     time order; ``raw(topics)`` yields ``(topic, log_time, bytes)``; ``first_info(topic)``
     returns the first CameraInfo on a topic; ``warn(topic, text)`` reports a problem; ``span``
-    is the recording's (first, last) log time.
+    is the recording's (first, last) log time; ``note(text)`` hears of values that convert
+    but contradict themselves (see :func:`~stereoviz.io.ros_decode.convert`).
     """
 
     def __init__(
@@ -280,10 +282,13 @@ class FrameStream:
         first_info: Callable[[str], CameraInfo | None],
         warn: Callable[[str, str], None],
         span: tuple[int, int],
+        note: Callable[[str], None] | None = None,
     ):
         assert topic_map.left_image and topic_map.right_image
         self._tm = topic_map
         self._decoded, self._raw, self._first_info_of, self._warn = decoded, raw, first_info, warn
+        self._note = note
+        self._backwards: set[str] = set()  # image topics already reported as going backwards
         self._span = span
         self._index: list[tuple[int, int]] | None = None  # (stamp, log time) of each pair
         self._light: dict[str, int] | None = None
@@ -356,6 +361,22 @@ class FrameStream:
                 return start_stamp + (log_time - s) - SEEK_MARGIN_NS
         return None
 
+    def _went_backwards(self, topic: str, log_time: int, stamp: int, prev: int) -> None:
+        """Say once per topic that its header stamps go backwards (a clock reset, a bag of
+        several runs): pairing and association still go by stamp."""
+        if topic in self._backwards:
+            return
+        self._backwards.add(topic)
+        text = (
+            f"{topic}: header stamps go backwards at log time {log_time} ({stamp} ns after "
+            f"{prev} ns); frames are paired and associated by stamp, so frames from either "
+            "side of the jump may mix"
+        )
+        if self._note is not None:
+            self._note(text)
+        else:
+            warnings.warn(text, RecordingWarning, stacklevel=3)
+
     # -- frames ---------------------------------------------------------------------------
 
     def frames(
@@ -395,7 +416,9 @@ class FrameStream:
             by_topic.setdefault(topic, []).append(role)
 
         def convert(p: Pending) -> object:
-            return ros_decode.convert(p.schema, p.msg, topic=p.topic, log_time_ns=p.log_time_ns)
+            return ros_decode.convert(
+                p.schema, p.msg, topic=p.topic, log_time_ns=p.log_time_ns, note=self._note
+            )
 
         asm = FrameAssembler(
             roles=set(roles),
@@ -413,11 +436,18 @@ class FrameStream:
                 if start_ns is None or f.stamp_ns >= start_ns:
                     yield f
 
+        images = {self._tm.left_image, self._tm.right_image}
+        latest: dict[str, int] = {}
         for topic, schema, log_time, msg in self._decoded(list(by_topic), seek):
             try:
                 stamp = ros_decode.stamp_to_ns(msg.header.stamp)
             except AttributeError:
                 continue
+            if topic in images:
+                prev = latest.get(topic)
+                if prev is not None and stamp < prev:
+                    self._went_backwards(topic, log_time, stamp, prev)
+                latest[topic] = stamp if prev is None else max(prev, stamp)
             if verify and "left_image" in by_topic[topic]:
                 verify = False
                 if start_ns is not None and stamp > start_ns:

@@ -74,7 +74,10 @@ _OP_NAMES = {
     0x0E: "SummaryOffset", 0x0F: "DataEnd",
 }  # fmt: skip
 _FOOTER_RECORD = 9 + 20
-_MAX_CHUNK_BYTES = 4 * 2**30  # like the mcap library: a larger chunk is corruption
+#: Largest chunk (uncompressed) read: writers close chunks at 1–8 MiB, so only a single huge
+#: message makes a big one; more is damage, or a decompression bomb (20 kB of zstd can claim
+#: gigabytes), and is not allocated.
+_MAX_CHUNK_BYTES = 256 * 2**20
 _REORDER_MESSAGES = 256  # linear reads: re-order window for log-time order …
 _REORDER_BYTES = 32 * 2**20  # … bounded in messages and bytes
 _MAX_NOTES_PER_CHANNEL = 10  # decode failures shown per channel; the rest are counted
@@ -180,21 +183,40 @@ def _resolve_path(path: str | os.PathLike[str]) -> Path:
 
 
 def _decompress(compression: str, data: bytes, usize: int, partial: bool) -> bytes:
-    """Chunk payload → records. ``partial``: the chunk was cut short; return what decodes."""
+    """Chunk payload → records. ``partial``: the chunk was cut short; return what decodes.
+    Never more than ``usize`` (at most ``_MAX_CHUNK_BYTES``) is allocated: a frame declaring
+    more, or decoding to more, raises ValueError."""
     if compression == "":
         return data
+    limit = min(usize, _MAX_CHUNK_BYTES) if usize > 0 else _MAX_CHUNK_BYTES
     if compression == "zstd":
         import zstandard
 
-        if partial:
-            return zstandard.ZstdDecompressor().decompressobj().decompress(data)
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
+        try:
+            # zstandard allocates what the frame header declares, whatever max_output_size says
+            declared = zstandard.frame_content_size(data)
+        except zstandard.ZstdError:
+            declared = -1  # no (complete) frame header: the decoder below says what is wrong
+        if declared > limit:
+            raise ValueError(f"zstd frame declares {declared} bytes, expected at most {limit}")
+        if not partial:
+            return zstandard.ZstdDecompressor().decompress(data, max_output_size=limit)
+        # In small pieces, so a bomb overshoots the limit by one piece's output at most.
+        dobj, out, total = zstandard.ZstdDecompressor().decompressobj(), [], 0
+        for i in range(0, len(data), 1024):
+            piece = dobj.decompress(data[i : i + 1024])
+            total += len(piece)
+            if total > limit:
+                raise ValueError(f"zstd data decodes to more than {limit} bytes")
+            out.append(piece)
+        return b"".join(out)
     if compression == "lz4":
         import lz4.frame
 
-        if partial:
-            return lz4.frame.LZ4FrameDecompressor().decompress(data)
-        return lz4.frame.decompress(data)
+        raw = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=limit + 1)
+        if len(raw) > limit:
+            raise ValueError(f"lz4 data decodes to more than {limit} bytes")
+        return raw
     raise ValueError(f"unsupported chunk compression {compression!r}")
 
 
@@ -290,7 +312,9 @@ class Recording:
         if self._closed:
             raise RecordingError(f"{self.path}: the recording is closed")
         self._f.seek(offset)
-        data = self._f.read(n)
+        # Never ask for more than the file holds: a damaged length (a message index length
+        # from a corrupt summary …) would otherwise make read() allocate it up front.
+        data = self._f.read(max(0, min(n, self._size - offset)))
         self.bytes_read += len(data)
         return data
 
@@ -420,8 +444,12 @@ class Recording:
         compression = head[32 : 32 + clen].decode("utf-8", "replace")
         (dlen,) = struct.unpack_from("<Q", head, 32 + clen)
         data_pos = pos + 9 + 32 + clen + 8
-        if not truncated and (dlen > length - (32 + clen + 8) or usize > _MAX_CHUNK_BYTES):
+        if not truncated and dlen > length - (32 + clen + 8):
             raise _Damage(pos, f"Chunk record sizes are inconsistent (data {dlen}, raw {usize})")
+        if not truncated and usize > _MAX_CHUNK_BYTES:
+            raise _Damage(
+                pos, f"Chunk declares {usize} bytes uncompressed, over the {_MAX_CHUNK_BYTES} cap"
+            )
         if start is not None and t1 < start or end is not None and t0 >= end:
             return []  # outside the requested time range: not even decompressed
         data = self._read(data_pos, min(dlen, max(0, self._size - data_pos)))
@@ -464,6 +492,8 @@ class Recording:
             if n - i < 9:
                 return damaged("Chunk ends inside a record header")
             op, length = struct.unpack_from("<BQ", raw, i)
+            if op == 0:  # not a valid opcode (MCAP spec): zeroed or garbage bytes
+                return damaged("invalid opcode 0x00 in chunk")
             if length > n - i - 9:
                 return damaged(f"{_op_name(op)} record overruns its chunk")
             b0 = i + 9
@@ -516,6 +546,9 @@ class Recording:
                             pos, 1 << 62, want, start, end, state, truncated=True
                         )
                 state.damage.append(d)
+                return
+            if op == 0:  # not a valid opcode (MCAP spec): zeroed or garbage bytes; no framing
+                state.damage.append(_Damage(pos, "invalid opcode 0x00"))
                 return
             body_pos = pos + 9
             try:

@@ -16,11 +16,12 @@ CameraInfo normalised, and every yielded frame's CameraInfo describes its images
 from __future__ import annotations
 
 import re
+import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
-from stereoviz.errors import RecordingError
+from stereoviz.errors import RecordingError, RecordingWarning
 from stereoviz.pipeline.rectify import (
     RectifyMaps,
     check_stereo_calibration,
@@ -149,6 +150,7 @@ class StereoRectifier:
         self.left_topic, self.right_topic = left_topic, right_topic
         self.source = source
         self.maps = RectifyMaps(max_maps)
+        self._warned: set[str] = set()
         self.rectified_sides = frozenset(
             s for s, t in (("left", left_topic), ("right", right_topic)) if topic_is_rectified(t)
         )
@@ -209,5 +211,14 @@ class StereoRectifier:
 
     def _rectified(self, frames: Iterable[SensorFrame]) -> Iterator[SensorFrame]:
         for frame in frames:
-            stereo = self.rectify(frame.stereo)
+            try:
+                stereo = self.rectify(frame.stereo)
+            except RecordingError as exc:
+                # One pair with an unusable CameraInfo (NaN, zero focal length) mid-recording:
+                # drop that pair, say so once, and go on with the rest.
+                text = f"{exc}; pairs with this calibration are skipped"
+                if text not in self._warned:
+                    self._warned.add(text)
+                    warnings.warn(text, RecordingWarning, stacklevel=2)
+                continue
             yield frame if stereo is frame.stereo else replace(frame, stereo=stereo)

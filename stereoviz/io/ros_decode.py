@@ -12,6 +12,7 @@ Schema names are accepted with or without ``/msg/`` (``sensor_msgs/msg/Image`` a
 
 from __future__ import annotations
 
+import math
 import re
 import struct
 from collections.abc import Callable
@@ -255,6 +256,11 @@ def laser_scan_from_ros(msg: Any) -> LaserScan:
     intensities = np.asarray(msg.intensities, dtype=np.float32).reshape(-1)
     if intensities.size not in (0, ranges.size):
         raise FieldError("intensities", f"0 or {ranges.size} values", intensities.size)
+    # The rays are placed and kept by these four; a NaN/inf one leaves no usable ray (NaN
+    # *ranges* are normal: "no return", dropped per ray).
+    for name in ("angle_min", "angle_increment", "range_min", "range_max"):
+        if not math.isfinite(float(getattr(msg, name))):
+            raise FieldError(name, "a finite number", float(getattr(msg, name)))
     return LaserScan(
         stamp_ns=stamp_to_ns(msg.header.stamp),
         frame_id=_frame(msg.header.frame_id),
@@ -438,17 +444,51 @@ CONVERTERS: dict[str, Callable[[Any], object]] = {
 }
 
 
+def scan_count_problem(scan: LaserScan) -> str | None:
+    """Why a scan's ray count disagrees with its angle range, or None when it agrees.
+
+    Drivers publish ``(angle_max - angle_min) / angle_increment`` rays, plus one when both
+    ends are included; more than one ray off means the fields contradict each other. The
+    pipeline places ray ``i`` at ``angle_min + i * angle_increment`` (as ``laser_geometry``
+    does) whatever ``angle_max`` says."""
+    n = len(scan.ranges)
+    inc, span = scan.angle_increment, scan.angle_max - scan.angle_min
+    if n <= 1:
+        return None
+    if inc == 0 or not math.isfinite(span):
+        expected = "a non-zero angle_increment and finite angle_max"
+    else:
+        steps = span / inc
+        if abs(steps - (n - 1)) <= 1.0 + 1e-3 * n:
+            return None
+        expected = f"{steps + 1:.0f} rays"
+    return (
+        f"LaserScan has {n} ranges, but angle_min {scan.angle_min:.4f} … angle_max "
+        f"{scan.angle_max:.4f} rad in steps of {inc:.6g} rad means {expected}; rays are "
+        "placed at angle_min + i * angle_increment"
+    )
+
+
 def is_supported(schema_name: str) -> bool:
     """Whether :func:`convert` knows this message type."""
     return normalize_schema(schema_name) in CONVERTERS
 
 
 def convert(
-    schema_name: str, msg: Any, *, topic: str, log_time_ns: int, static_tf: bool = False
+    schema_name: str,
+    msg: Any,
+    *,
+    topic: str,
+    log_time_ns: int,
+    static_tf: bool = False,
+    note: Callable[[str], None] | None = None,
 ) -> object:
     """Convert one decoded message to its dataclass (``TFMessage`` → ``list[Transform]``,
     ``MarkerArray`` → ``list[GroundTruthObject]``, ``Detection2DArray`` →
-    ``list[BoxAnnotation]``). Raises RecordingError naming topic, log time and field."""
+    ``list[BoxAnnotation]``). Raises RecordingError naming topic, log time and field.
+    ``note(text)`` hears of a value that converts but contradicts itself (a LaserScan whose
+    ray count disagrees with its angle range); the text names the topic, not the time, so a
+    caller can report it once per topic."""
     short = normalize_schema(schema_name)
     fn = CONVERTERS.get(short)
     if fn is None:
@@ -459,7 +499,12 @@ def convert(
     try:
         if short == TF_MESSAGE:
             return transforms_from_ros(msg, static=static_tf)
-        return fn(msg)
+        value = fn(msg)
+        if note is not None and isinstance(value, LaserScan):
+            problem = scan_count_problem(value)
+            if problem is not None:
+                note(f"{topic}: {problem}")
+        return value
     except FieldError as exc:
         raise RecordingError(f"{topic} at log time {log_time_ns}: {schema_name} {exc}") from None
     except (AttributeError, TypeError, ValueError, IndexError) as exc:

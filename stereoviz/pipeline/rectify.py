@@ -24,6 +24,7 @@ the binned image, as ``image_geometry`` does. ROI is not part of our CameraInfo 
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections import OrderedDict
 from collections.abc import Collection
@@ -97,14 +98,20 @@ def _size(info: CameraInfo) -> tuple[int, int]:
     return int(info.width) // bx, int(info.height) // by
 
 
+def _scale(K: np.ndarray) -> float:
+    """The tolerance scale of a K: its focal length, 1 for a tiny or NaN/inf one (a NaN
+    tolerance would make every comparison warn; check_stereo_calibration names the NaN)."""
+    f = abs(float(K[0, 0]))
+    return f if math.isfinite(f) and f > 1.0 else 1.0
+
+
 def _is_identity(K: np.ndarray, D: np.ndarray, R: np.ndarray, new: np.ndarray) -> bool:
     """True when the map K, D, R → ``new`` (3, 3) moves no pixel."""
     if D.size and np.any(D != 0):
         return False
     if not np.allclose(R, np.eye(3), rtol=0.0, atol=_ROT_ATOL):
         return False
-    scale = max(abs(float(K[0, 0])), 1.0)
-    return bool(np.allclose(K, new, rtol=0.0, atol=_MATRIX_RTOL * scale))
+    return bool(np.allclose(K, new, rtol=0.0, atol=_MATRIX_RTOL * _scale(K)))
 
 
 def needs_rectification(info: CameraInfo) -> bool:
@@ -132,7 +139,7 @@ def describe_distortion(info: CameraInfo) -> str:
         parts.append(f"{info.distortion_model or 'unnamed'} distortion")
     if not np.allclose(R, np.eye(3), atol=_ROT_ATOL):
         parts.append("R ≠ I")
-    if P.any() and not np.allclose(K, P[:, :3], atol=_MATRIX_RTOL * max(abs(K[0, 0]), 1.0)):
+    if P.any() and not np.allclose(K, P[:, :3], atol=_MATRIX_RTOL * _scale(K)):
         parts.append("K ≠ P")
     return ", ".join(parts)
 
@@ -351,7 +358,14 @@ class RectifyMaps:
             )
         new = np.asarray(new_matrix, dtype=np.float64).reshape(3, 3)
         init = cv2.fisheye.initUndistortRectifyMap if fisheye else cv2.initUndistortRectifyMap
-        maps = init(K, coeffs, R, new, (width, height), cv2.CV_16SC2)
+        try:
+            maps = init(K, coeffs, R, new, (width, height), cv2.CV_16SC2)
+        except cv2.error as exc:  # a singular K, R or new matrix (e.g. a 1e300 entry)
+            why = str(exc).strip().splitlines()[-1].strip() or "cv2.error"
+            raise RecordingError(
+                f"{_name(info)}: calibration cannot be inverted for rectification "
+                f"(K {K.tolist()}, R {R.tolist()}): {why}"
+            ) from None
         self.computed += 1
         self._maps[key] = (maps[0], maps[1])
         while len(self._maps) > self.max_entries:

@@ -142,8 +142,8 @@ def pointcloud2_to_arrays(
     Fields may sit at any offset with padding between them and at the end of each point
     (``point_step``) and row (``row_step``); any ``PointField`` numeric type; either byte
     order. ``rgb``/``rgba`` may be a packed float32 or uint32 (PCL's ``0x00RRGGBB``).
-    Raises ``ValueError`` naming the field when the layout does not fit the buffer or
-    ``x``, ``y``, ``z`` are missing.
+    Raises ``ValueError`` naming the field when the layout does not fit the buffer, two of
+    the fields read overlap, or ``x``, ``y``, ``z`` are missing.
     """
     by_name = {f.name: f for f in fields}
     missing = [n for n in ("x", "y", "z") if n not in by_name]
@@ -171,6 +171,7 @@ def pointcloud2_to_arrays(
     wanted += [name for name in _INTENSITY_NAMES if name in by_name][:1]
     wanted += [name for name in _RGB_NAMES if name in by_name][:1]
     names, formats, offsets = [], [], []
+    spans: dict[str, tuple[int, int]] = {}  # name -> (offset, bytes) of the fields read
     for name in wanted:
         f = by_name[name]
         code = POINTFIELD_DTYPES.get(int(f.datatype))
@@ -182,6 +183,14 @@ def pointcloud2_to_arrays(
                 f"field {name!r}: offset {f.offset} + {size * max(int(f.count), 1)} bytes "
                 f"does not fit point_step {point_step}"
             )
+        for other, (o_off, o_size) in spans.items():
+            # Two fields sharing bytes read each other's values: a broken layout, not data.
+            if f.offset < o_off + o_size and o_off < f.offset + size * max(int(f.count), 1):
+                raise ValueError(
+                    f"fields {other!r} (offset {o_off}, {o_size} bytes) and {name!r} (offset "
+                    f"{f.offset}, {size * max(int(f.count), 1)} bytes) overlap"
+                )
+        spans[name] = (int(f.offset), size * max(int(f.count), 1))
         names.append(name)
         formats.append(order + code)
         offsets.append(int(f.offset))

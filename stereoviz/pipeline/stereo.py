@@ -62,6 +62,12 @@ class StereoRig:
                 f"CameraInfo {left.frame_id!r}: expected P[0, 0] = fx > 0 (a rectified "
                 f"camera), found {fx}"
             )
+        if not (np.isfinite(left.P).all() and np.isfinite(right.P).all()):
+            raise RecordingError(
+                f"CameraInfo {left.frame_id!r} / {right.frame_id!r}: expected finite projection "
+                f"matrices P, found NaN/inf (left {left.P.ravel().tolist()}, right "
+                f"{right.P.ravel().tolist()})"
+            )
         baseline = float(left.P[0, 3] - right.P[0, 3]) / fx
         if not baseline > 0:
             raise RecordingError(

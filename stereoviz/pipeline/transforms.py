@@ -25,6 +25,7 @@ from stereoviz.types import Odometry, Transform
 __all__ = [
     "ConnectivityError",
     "ExtrapolationError",
+    "MAX_TRANSLATION_M",
     "UnknownFrameError",
     "TfBuffer",
     "TransformError",
@@ -41,6 +42,10 @@ __all__ = [
     "transform_points",
     "yaw_from_quaternion",
 ]
+
+
+#: Largest translation (m) a TF link may have: ECEF and UTM coordinates are < 1e7 m.
+MAX_TRANSLATION_M = 1e9
 
 
 class TransformError(RecordingError):
@@ -427,12 +432,31 @@ class TfBuffer:
         """Add one link sample. A repeated static link replaces the old value; a frame that
         changes parent, or switches between static and dynamic, is re-linked with a
         :class:`~stereoviz.errors.RecordingWarning` (tf2 does the same with a console warning).
-        Raises :class:`TransformError` for a link that would close a loop."""
+        Raises :class:`TransformError` for a link that would close a loop, and (as tf2's
+        ``setTransform`` does) for a NaN/inf value or a zero quaternion; the buffer is then
+        unchanged."""
         child, parent = t.child, t.parent
         if not child or not parent or child == parent:
             raise TransformError(
                 f"TF link: expected distinct non-empty parent and child frames, "
                 f"got parent {parent!r}, child {child!r}"
+            )
+        trans = np.asarray(t.translation, dtype=np.float64).reshape(3)
+        raw_quat = np.asarray(t.rotation, dtype=np.float64).reshape(4)
+        norm = math.hypot(*raw_quat.tolist())  # no overflow (nor its warning) for 1e200
+        # Beyond MAX_TRANSLATION_M (far past any geodetic frame) is a corrupt value, whose
+        # products would overflow to inf further down.
+        if not (
+            np.isfinite(trans).all()
+            and float(np.abs(trans).max()) <= MAX_TRANSLATION_M
+            and math.isfinite(norm)
+            and norm > 1e-12
+        ):
+            raise TransformError(
+                f"TF link {parent} -> {child} at t={int(t.stamp_ns)} ns: expected a finite "
+                f"translation (|x|, |y|, |z| <= {MAX_TRANSLATION_M:g} m) and a finite non-zero "
+                f"quaternion, found translation {trans.tolist()}, rotation {raw_quat.tolist()} "
+                "(ignored, as tf2 does)"
             )
         old_parent = self._parent.get(child)
         if old_parent != parent:
@@ -448,8 +472,7 @@ class TfBuffer:
                 self._dynamic.pop(child, None)
             self._parent[child] = parent
             self._known = self.frames() if old_parent is not None else self._known | {parent, child}
-        trans = np.asarray(t.translation, dtype=np.float64).reshape(3)
-        quat = _as_quaternions(np.asarray(t.rotation).reshape(4))
+        quat = raw_quat / norm
         if t.static:
             if child in self._dynamic:
                 warnings.warn(

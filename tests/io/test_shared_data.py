@@ -118,9 +118,15 @@ def test_rosbag2_supported_messages_convert(shared_data):
     path = shared_data / "ros2" / "rosbag2_supported_ros2_messages.mcap"
     with Recording(path) as rec:
         types = ["/image", "/compressed_image", "/camera_info", "/laser_scan", "/point_cloud2"]
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
             got = {t: v for t, _, v in rec.messages(types)}
+        # the one warning: the scan's 5 ranges disagree with its angle span (robustness suite)
+        assert [str(w.message).removeprefix(f"{path}: ") for w in caught] == [
+            "/laser_scan: LaserScan has 5 ranges, but angle_min -3.1416 … angle_max 3.1416 rad "
+            "in steps of 0.01 rad means 629 rays; rays are placed at angle_min + i * "
+            "angle_increment"
+        ]
         assert rec.topic_map.lidar == "/laser_scan"
         with pytest.raises(RecordingError, match="no stereo pair"):
             rec.frames()
