@@ -22,7 +22,9 @@ def _modules_after(import_stmt: str) -> set[str]:
 
 def _pipeline_modules() -> list[str]:
     return sorted(
-        f"stereoviz.pipeline.{p.stem}" for p in (PKG / "pipeline").glob("*.py") if p.stem != "__init__"
+        f"stereoviz.pipeline.{p.stem}"
+        for p in (PKG / "pipeline").glob("*.py")
+        if p.stem != "__init__"
     )
 
 
@@ -47,7 +49,13 @@ def test_lower_layers_do_not_import_upper(sub: str) -> None:
     paths = [PKG / f"{sub}.py"] if (PKG / f"{sub}.py").exists() else list((PKG / sub).glob("*.py"))
     for path in paths:
         text = path.read_text()
-        for upper in ("stereoviz.models", "stereoviz.io", "stereoviz.sim", "stereoviz.ui", "stereoviz.cli"):
+        for upper in (
+            "stereoviz.models",
+            "stereoviz.io",
+            "stereoviz.sim",
+            "stereoviz.ui",
+            "stereoviz.cli",
+        ):
             assert f"import {upper}" not in text and f"from {upper}" not in text, (
                 f"{path.name} imports {upper}"
             )
