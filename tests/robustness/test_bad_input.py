@@ -84,7 +84,7 @@ def fails(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
 
 ARGUMENT_CASES = [
     (["--resolution", "0"], r"^--resolution: expected > 0 m/cell, got 0\.0$"),
-    (["--resolution", "nan"], r"^--resolution: expected > 0 m/cell, got nan$"),
+    (["--resolution", "nan"], r"^--resolution: expected a finite number, got nan$"),
     (
         ["--layers", "lidar,bogus"],
         r"^--layers: expected some of lidar, stereo, fused, diff, "
@@ -107,7 +107,7 @@ ARGUMENT_CASES = [
     ),  # fmt: skip
     (["--inflation-radius", "-1"], r"inflation_radius: expected a finite number >= 0, got -1"),
     (["--robot-radius", "-1"], r"robot_radius: expected > 0 m, got -1\.0"),
-    (["--cost-scaling-factor", "nan"], r"cost_scaling_factor: expected a finite number >= 0"),
+    (["--cost-scaling-factor", "nan"], r"^--cost-scaling-factor: expected a finite number, got nan$"),
 ]
 
 
