@@ -355,8 +355,11 @@ class EvaluationReport:
                 + f" {'width MAE':>10} {'height MAE':>11}   ({names[-1]})"
             )  # fmt: skip
             for c, v in per_class.items():
-                last = v[names[-1]]
-                rel = " ".join(f"{_p(v[m].depth_rel_mae, 16)}" for m in names)
+                # A class can be missing for a method (no estimate of it passed that method).
+                last = v.get(names[-1]) or next(iter(v.values()))
+                rel = " ".join(
+                    _p(v[m].depth_rel_mae, 16) if m in v else f"{'-':>16}" for m in names
+                )
                 lines.append(
                     f"{c:<11} {last.count:6d} {rel} {_m(last.width_mae, 10)} "
                     f"{_m(last.height_mae, 11)}"
