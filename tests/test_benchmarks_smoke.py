@@ -163,8 +163,12 @@ def test_bench_process_runs_on_tiny_inputs(tiny: Path, capsys: pytest.CaptureFix
     assert "method analytic" in out and "cProfile" in out
     r = result["methods"]["analytic"]
     assert r["frames"] == frames == 10
-    # Warm-up (all of a recording this short), the timed run, the profiled run.
-    assert result["stand_in"] == {"calls": 3 * frames, "misses": 0}
+    # Warm-up (all of a recording this short), the timed run, the profiled run; with the
+    # shipped detector present it runs instead of the stand-in.
+    if result["stand_in_detector"]:
+        assert result["stand_in"] == {"calls": 3 * frames, "misses": 0}
+    else:
+        assert result["shipped_detector"] and "stand_in" not in result
     assert list(r["stage_ms"]) == list(p.STAGES)
     assert sum(r["stage_ms"].values()) == pytest.approx(r["ms_per_pair"])
     assert "tottime" in result["profile"]["text"]
