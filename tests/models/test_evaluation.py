@@ -214,3 +214,30 @@ def test_plots(truth_recording, exact_models, tmp_path):
     # The analytic panel holds its (red) points: RGB (214, 39, 40) → BGR.
     red = np.all(np.abs(depth[:, :520].astype(int) - [40, 39, 214]) < 30, axis=2)
     assert red.sum() > 20
+
+
+def test_format_with_a_class_only_one_method_estimated() -> None:
+    """Refinement can estimate an object the box methods could not pair: the per-class table
+    then shows '-' for the methods without it instead of failing."""
+    from types import SimpleNamespace
+
+    from stereoviz.models.evaluation import EvaluationReport
+
+    def sample(cls: str, z: float) -> tuple[SimpleNamespace, SimpleNamespace]:
+        truth = SimpleNamespace(depth_m=z, width_m=0.1, height_m=0.3, class_name=cls)
+        est = SimpleNamespace(depth_m=z * 1.02, width_m=0.11, height_m=0.31, method="x")
+        return truth, est
+
+    by_method = {m: MethodSamples() for m in ("analytic", "xgboost", "refined")}
+    for m in by_method:
+        by_method[m].add(*sample("bottle", 2.0))
+    by_method["refined"].add(*sample("jug", 3.0))
+    report = EvaluationReport(
+        source="x.mcap", boxes="gt", detector=None, models="m", frames=1, objects=2,
+        max_occlusion=0.3, samples=by_method, detection={},
+        pairing={"rate": 1.0, "paired": 2, "detected": 2, "accuracy": 1.0}, false_estimates={},
+    )  # fmt: skip
+    text = report.format()
+    jug = next(line for line in text.splitlines() if line.startswith("jug"))
+    assert jug.split()[2:4] == ["-", "-"]  # no analytic, no xgboost estimate of the jug
+    assert "2.00 %" in jug  # refined: 3.06 m for 3.0 m
