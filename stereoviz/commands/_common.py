@@ -116,3 +116,19 @@ def engine_params(args: argparse.Namespace) -> Any:
             cost_scaling_factor=args.cost_scaling_factor,
         ),
     )
+
+
+def progress_reporter(label: str, unit: str, every: int) -> tuple[Any, bool]:
+    """A progress callback ``report(n)`` for stderr: an updating line on a terminal, else one
+    line every ``every`` items. Returns the callback and whether stderr is a terminal."""
+    import sys
+
+    tty = sys.stderr.isatty()
+
+    def report(n: int) -> None:
+        if tty:
+            print(f"\r{label}: {n} {unit}", end="", file=sys.stderr, flush=True)
+        elif n % every == 0:
+            print(f"{label}: {n} {unit}", file=sys.stderr, flush=True)
+
+    return report, tty

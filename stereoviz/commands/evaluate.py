@@ -80,18 +80,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="print the report as JSON instead of tables")  # fmt: skip
 
 
-def _progress():
-    import sys
+def _progress():  # noqa: ANN202
+    from stereoviz.commands._common import progress_reporter
 
-    tty = sys.stderr.isatty()
-
-    def report(frames: int) -> None:
-        if tty:
-            print(f"\revaluate: {frames} frames", end="", file=sys.stderr, flush=True)
-        elif frames % 50 == 0:
-            print(f"evaluate: {frames} frames", file=sys.stderr, flush=True)
-
-    return report, tty
+    return progress_reporter("evaluate", "frames", 50)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -99,17 +99,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _progress():  # noqa: ANN202
-    import sys
+    from stereoviz.commands._common import progress_reporter
 
-    tty = sys.stderr.isatty()
-
-    def report(images: int) -> None:
-        if tty:
-            print(f"\revaluate-detector: {images} images", end="", file=sys.stderr, flush=True)
-        elif images % 100 == 0:
-            print(f"evaluate-detector: {images} images", file=sys.stderr, flush=True)
-
-    return report, tty
+    return progress_reporter("evaluate-detector", "images", 100)
 
 
 def run(args: argparse.Namespace) -> int:
