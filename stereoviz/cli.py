@@ -13,6 +13,7 @@ import importlib
 import sys
 import warnings
 from collections.abc import Sequence
+from typing import NoReturn
 
 from stereoviz import __version__
 from stereoviz.errors import StereovizError
@@ -45,8 +46,17 @@ def _available_commands() -> list[tuple[str, object]]:
     return found
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with stereoviz's error contract: a bad argument is one line on stderr naming the
+    command and the argument, and exit code 1 like every other stereoviz error (argparse's own
+    default is the usage text and exit code 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(1, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="stereoviz",
         description=(
             "Stereo-camera obstacles beside 2-D LiDAR: read ROS 2 MCAP recordings, detect and "

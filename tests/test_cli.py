@@ -36,7 +36,26 @@ def test_no_command_prints_help_and_exits_2() -> None:
     assert "usage:" in res.stdout
 
 
-def test_unknown_option_is_usage_error() -> None:
+def test_unknown_option_is_one_line_error_exit_1() -> None:
     res = run_cli("--no-such-flag")
-    assert res.returncode == 2
-    assert "unrecognized arguments" in res.stderr or "invalid choice" in res.stderr
+    assert res.returncode == 1
+    assert res.stderr.count("\n") == 1
+    assert res.stderr.startswith("stereoviz: error: unrecognized arguments: --no-such-flag")
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["detect", "--conf", "high", "x.jpg"], "stereoviz detect: error: argument --conf"),
+        (["process", "nope.mcap"], "stereoviz process: error: the following arguments"),
+        (["simulate", "--shard", "3/2", "-o", "x"], "stereoviz simulate: error: argument --shard"),
+        (["info", "--bogus", "x.mcap"], "stereoviz: error: unrecognized arguments: --bogus"),
+        (["no-such-command"], "stereoviz: error: argument COMMAND: invalid choice"),
+    ],
+)
+def test_bad_arguments_give_one_line_naming_the_argument(args: list[str], expected: str) -> None:
+    res = run_cli(*args)
+    assert res.returncode == 1, res.stderr
+    assert res.stderr.startswith(expected), res.stderr
+    assert res.stderr.count("\n") == 1, res.stderr
+    assert "--help" in res.stderr

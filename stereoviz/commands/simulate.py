@@ -60,7 +60,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="dataset size: images (detector, default 1000) or rendered scenes "
         "(calibration, default 600)",
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="detector dataset: keep the images already in the folder and render the rest "
+        "(images depend only on --seed and their index, so the result is the same)",
+    )
+    parser.add_argument(
+        "--shard",
+        type=_shard,
+        default=(0, 1),
+        metavar="K/N",
+        help="detector dataset: render only images with index %% N == K (run N processes "
+        "with --resume into one folder to use N cores)",
+    )
     parser.add_argument("--list-worlds", action="store_true", help="list shipped worlds and exit")
+
+
+def _shard(text: str) -> tuple[int, int]:
+    try:
+        k, n = (int(v) for v in text.split("/"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected K/N such as 0/2; found {text!r}") from None
+    if n < 1 or not 0 <= k < n:
+        raise argparse.ArgumentTypeError(f"expected K/N with 0 <= K < N; found {text!r}")
+    return k, n
 
 
 def _progress(label: str):
@@ -114,7 +138,12 @@ def run(args: argparse.Namespace) -> int:
         if args.dataset == "detector":
             n = args.count if args.count is not None else 1000
             rep = datasets.make_detector_dataset(
-                Path(args.output), n, seed=args.seed, progress=_progress("detector dataset")
+                Path(args.output),
+                n,
+                seed=args.seed,
+                progress=_progress("detector dataset"),
+                resume=args.resume,
+                shard=args.shard,
             )
         else:
             n = args.count if args.count is not None else 600

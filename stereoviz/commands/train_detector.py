@@ -26,7 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--model",
         default="yolov8n.yaml",
-        help="Ultralytics model yaml, trained from scratch (default yolov8n.yaml)",
+        help="Ultralytics model yaml, trained from scratch (default yolov8n.yaml), or a .pt "
+        "checkpoint to continue training from (fine-tuning)",
     )
     parser.add_argument("--imgsz", type=int, default=640, help="training size (default 640)")
     parser.add_argument(

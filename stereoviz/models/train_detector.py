@@ -115,10 +115,11 @@ def train_detector(
     patience: int = 100,
     extra: dict[str, Any] | None = None,
 ) -> TrainResult:
-    """Train ``model`` (an Ultralytics model yaml, built from scratch) on ``data_yaml`` and export
+    """Train ``model`` on ``data_yaml`` and export
     the best weights to ONNX at ``output``.
 
-    ``imgsz``: square training size; ``export_imgsz``: (h, w) of the export (default
+    ``model``: an Ultralytics model yaml (built from scratch, nothing downloaded) or a ``.pt``
+    checkpoint whose weights training starts from. ``imgsz``: square training size; ``export_imgsz``: (h, w) of the export (default
     (imgsz, imgsz)). ``dynamic=True`` exports a free batch (so a stereo pair runs as one batch)
     and free height/width (:class:`Detector` then letterboxes to the minimum rectangle, as
     Ultralytics' predictor does). ``extra``: further Ultralytics train arguments. The class

@@ -103,15 +103,25 @@ def make_detector_dataset(
     max_occlusion: float = 0.85,
     image_size: tuple[int, int] = (640, 480),
     progress: Progress | None = None,
+    resume: bool = False,
+    shard: tuple[int, int] = (0, 1),
 ) -> DatasetReport:
     """Write ``count`` labelled images of ``image_size`` (w, h) to ``out_dir`` (see the module
-    docstring); the focal length varies around a 70° horizontal field of view."""
+    docstring); the focal length varies around a 70° horizontal field of view.
+
+    Image ``i`` depends only on ``seed`` and ``i``, so ``resume`` keeps every image whose label
+    file already exists (an interrupted run continues where it stopped, byte-identical to an
+    uninterrupted one) and ``shard=(k, n)`` renders only the images with ``i % n == k`` (run
+    ``n`` processes with ``resume`` into one folder to use ``n`` cores)."""
+    k_shard, n_shard = shard
+    if n_shard < 1 or not 0 <= k_shard < n_shard:
+        raise ConfigError(f"detector dataset --shard: expected K/N with 0 <= K < N; found {shard}")
     if count < 1:
         raise ConfigError(f"detector dataset --count: expected >= 1; found {count}")
     if not 0.0 <= val_fraction < 1.0:
         raise ConfigError(f"detector dataset val_fraction: expected 0…1; found {val_fraction}")
     out = Path(out_dir)
-    if out.exists() and any(out.iterdir()):
+    if not resume and out.exists() and any(out.iterdir()):
         raise ConfigError(f"{out}: expected an empty or new folder for the dataset; found files")
     n_val = int(round(count * val_fraction))
     for split in ("train", "val"):
@@ -121,10 +131,19 @@ def make_detector_dataset(
     instances = dict.fromkeys(CLASS_NAMES, 0)
     t0 = time.perf_counter()
     scene = base_view = None
-    for i in range(count):
-        if i % views_per_world == 0:
-            wrng = np.random.default_rng([seed, 10, i // views_per_world])
-            world, base_view = random_world(wrng, name=f"det{i // views_per_world:05d}")
+    world_index = -1
+    todo = [i for i in range(count) if i % n_shard == k_shard]
+    if resume:
+        todo = [
+            i
+            for i in todo
+            if not (out / "labels" / _split(i, count, n_val) / f"{i:06d}.txt").exists()
+        ]
+    for done, i in enumerate(todo):
+        if i // views_per_world != world_index:
+            world_index = i // views_per_world
+            wrng = np.random.default_rng([seed, 10, world_index])
+            world, base_view = random_world(wrng, name=f"det{world_index:05d}")
             scene = build_scene(world)
         assert scene is not None and base_view is not None
         rng = np.random.default_rng([seed, 11, i])
@@ -157,7 +176,7 @@ def make_detector_dataset(
         )
         jpeg = encode_jpeg(expose(res.rgb, rng, sensor), int(rng.integers(60, 96)))
         boxes = object_boxes(scene, res, cam, pose, time_s=t_s, min_pixels=min_visible_px)
-        split = "val" if i >= count - n_val else "train"
+        split = _split(i, count, n_val)
         stem = f"{i:06d}"
         (out / "images" / split / f"{stem}.jpg").write_bytes(jpeg)
         lines = []
@@ -165,15 +184,20 @@ def make_detector_dataset(
             x1, y1, x2, y2 = b.box
             if b.occlusion > max_occlusion or x2 - x1 < 3 or y2 - y1 < 3:
                 continue
-            instances[b.class_name] += 1
             lines.append(
                 f"{index[b.class_name]} {(x1 + x2) / 2 / cam.width:.6f} "
                 f"{(y1 + y2) / 2 / cam.height:.6f} {(x2 - x1) / cam.width:.6f} "
                 f"{(y2 - y1) / cam.height:.6f}"
             )
-        (out / "labels" / split / f"{stem}.txt").write_text("".join(x + "\n" for x in lines))
+        # The label file is written last (atomically): its presence marks the image complete.
+        _write_atomic(out / "labels" / split / f"{stem}.txt", "".join(x + "\n" for x in lines))
         if progress is not None:
-            progress(i + 1, count, time.perf_counter() - t0)
+            progress(done + 1, len(todo), time.perf_counter() - t0)
+    for split in ("train", "val"):
+        for label in (out / "labels" / split).glob("*.txt"):
+            for line in label.read_text().splitlines():
+                if line.strip():
+                    instances[CLASS_NAMES[int(line.split()[0])]] += 1
     names = "".join(f"  {i}: {n}\n" for i, n in enumerate(CLASS_NAMES))
     (out / "data.yaml").write_text(
         f"# stereoviz simulate --dataset detector --count {count} --seed {seed}\n"
@@ -195,6 +219,16 @@ def make_detector_dataset(
         + "\n"
     )
     return DatasetReport("detector", out, count, instances, time.perf_counter() - t0)
+
+
+def _split(i: int, count: int, n_val: int) -> str:
+    return "val" if i >= count - n_val else "train"
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(text)
+    tmp.replace(path)
 
 
 # --------------------------------------------------------------------------------------------
