@@ -56,6 +56,31 @@ def test_detector_dataset_layout_labels_and_determinism(tmp_path):
         make_detector_dataset(a, 1)
 
 
+def test_detector_dataset_shards_and_resume_equal_one_run(tmp_path):
+    kw = dict(seed=2, val_fraction=0.2, image_size=(160, 120), min_visible_px=4, views_per_world=2)
+    whole, parts = tmp_path / "whole", tmp_path / "parts"
+    make_detector_dataset(whole, 5, **kw)
+    first = make_detector_dataset(parts, 5, shard=(1, 2), resume=True, **kw)
+    assert sorted(p.name for p in (parts / "labels" / "train").iterdir()) == [
+        "000001.txt",
+        "000003.txt",
+    ]
+    # An interrupted image (its jpg written, its label not) is rendered again on resume.
+    (parts / "labels" / "train" / "000003.txt").unlink()
+    (parts / "images" / "train" / "000003.jpg").write_bytes(b"partial")
+    make_detector_dataset(parts, 5, shard=(0, 2), resume=True, **kw)
+    rep = make_detector_dataset(parts, 5, resume=True, **kw)
+    for split in ("images/train", "images/val", "labels/train", "labels/val"):
+        names = sorted(p.name for p in (whole / split).iterdir())
+        assert names == sorted(p.name for p in (parts / split).iterdir())
+        for n in names:
+            assert (whole / split / n).read_bytes() == (parts / split / n).read_bytes(), n
+    assert rep.instances == json.loads((whole / "dataset.json").read_text())["instances"]
+    assert sum(first.instances.values()) <= sum(rep.instances.values())
+    with pytest.raises(ConfigError, match=r"--shard: expected K/N"):
+        make_detector_dataset(parts, 5, shard=(2, 2))
+
+
 def test_calibration_table_obeys_f_b_over_z(tmp_path):
     out = tmp_path / "cal.csv"
     rep = make_calibration_table(out, 4, seed=2, calibration=CalibrationError.none(0.2))
