@@ -5,8 +5,10 @@
     .venv/bin/python benchmarks/bench_process.py --quick       # the first second, one run
 
 Runs :func:`stereoviz.process.process_recording` (inputs copied, costmaps at 1 Hz, as the CLI
-does) ``--repeat`` times after a warm-up run on the first second, and prints the median wall
-time, pairs/s, CPU time and where the time goes: each stage's total over the run divided by the
+does) ``--repeat`` times after a warm-up run on the first second, pipelined as the CLI runs it
+and, taking turns, sequentially (``pipelined=False``: every stage in turn in one thread), and
+prints the median wall time, pairs/s, CPU time of both, and, from the sequential runs, where the
+time goes: each stage's total over the run divided by the
 pairs (so the stages add up to the wall time per pair) with its share, beside the per-frame
 median that ``stereoviz process`` itself reports. Stages are timed by wrapping, in this process
 only, the functions ``process_recording`` calls (:class:`StageClock`): setup
@@ -28,6 +30,7 @@ cost is what ``bench_detector.py`` measures. "Network" is the detector's own inf
 from __future__ import annotations
 
 import argparse
+import contextlib
 import cProfile
 import io
 import json
@@ -193,9 +196,9 @@ class StageClock:
         self._wrap(CostmapTimeline, "layers_now", "costmap layers")
         perceive, totals = FrameProcessor.perceive, self.totals
 
-        def timed_perceive(processor: Any, frame: Any) -> Any:
+        def timed_perceive(processor: Any, frame: Any, detections: Any = None) -> Any:
             t0 = time.perf_counter()
-            per = perceive(processor, frame)
+            per = perceive(processor, frame, detections)
             wall = time.perf_counter() - t0
             for key, stage in PERCEPTION.items():
                 totals[stage] += per.timings.get(key, 0.0) / 1e3
@@ -238,23 +241,39 @@ def read_decode_ms(path: Path, end_ns: int | None, repeat: int = 1) -> float:
 
 
 def one_run(
-    path: Path, out: Path, method: str, end_s: float | None, detector: NetworkTimer
+    path: Path,
+    out: Path,
+    method: str,
+    end_s: float | None,
+    detector: NetworkTimer,
+    pipelined: bool = True,
 ) -> dict[str, Any]:
     """One ``process_recording`` run: wall and CPU seconds, frames, per-stage medians, median
-    network ms per frame."""
+    network ms per frame. Stage totals (``stage_s``) only for a sequential run, where the
+    stages run in turn in one thread and add up to the wall time."""
     from stereoviz.process import process_recording
 
     detector.inference_ms = []
-    with warnings.catch_warnings(record=True) as caught, StageClock() as clock:
+    clock = None if pipelined else StageClock()
+    with warnings.catch_warnings(record=True) as caught, clock or contextlib.nullcontext():
         warnings.simplefilter("always")
         c0, t0 = time.process_time(), time.perf_counter()
         summary = process_recording(
-            path, out, end_s=end_s, method=method, detector=detector, progress=False
+            path,
+            out,
+            end_s=end_s,
+            method=method,
+            detector=detector,
+            progress=False,
+            pipelined=pipelined,
         )
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    clock.totals["read + decode"] = wall - sum(clock.totals.values())
+    stage_s = {}
+    if clock is not None:
+        clock.totals["read + decode"] = wall - sum(clock.totals.values())
+        stage_s = dict(clock.totals)
     return {
-        "stage_s": dict(clock.totals),
+        "stage_s": stage_s,
         "wall_s": wall,
         "cpu_s": cpu,
         "frames": summary.frames,
@@ -271,7 +290,7 @@ def profile_run(
     """pstats text of one run: the ``top`` functions by own time."""
     prof = cProfile.Profile()
     prof.enable()
-    one_run(path, out, method, end_s, detector)
+    one_run(path, out, method, end_s, detector, pipelined=False)  # cProfile sees one thread
     prof.disable()
     buf = io.StringIO()
     stats = pstats.Stats(prof, stream=buf).strip_dirs().sort_stats("tottime")
@@ -328,17 +347,32 @@ def run(
     try:
         for method in methods:
             one_run(recording, out, method, warmup_end, detector)  # imports, models, caches
-            runs = [one_run(recording, out, method, end_s, detector) for _ in range(repeat)]
-            middle = sorted(runs, key=lambda r: r["wall_s"])[len(runs) // 2]
+            # Pipelined (what `stereoviz process` does) and sequential runs take turns, so load
+            # changes hit both alike; the sequential runs give the stage breakdown.
+            runs, seq = [], []
+            for _ in range(repeat):
+                runs.append(one_run(recording, out, method, end_s, detector))
+                seq.append(one_run(recording, out, method, end_s, detector, pipelined=False))
+            middle = sorted(seq, key=lambda r: r["wall_s"])[len(seq) // 2]
             wall = statistics.median(r["wall_s"] for r in runs)
+            seq_wall = statistics.median(r["wall_s"] for r in seq)
             frames = runs[0]["frames"]
             per_frame = wall * 1e3 / max(frames, 1)
-            # The median run's stage totals, so that they add up to its wall time.
+            seq_per_frame = seq_wall * 1e3 / max(frames, 1)
+            # The median sequential run's stage totals, so that they add up to its wall time.
             stage = {k: v * 1e3 / max(frames, 1) for k, v in middle["stage_s"].items()}
-            scale = per_frame / max(sum(stage.values()), 1e-9)  # median run -> median wall
+            scale = seq_per_frame / max(sum(stage.values()), 1e-9)  # median run -> median wall
             stage = {k: v * scale for k, v in stage.items()}
             network = statistics.median(r["network_ms"] for r in runs)
+            seq_network = statistics.median(r["network_ms"] for r in seq)
             results["methods"][method] = {
+                "sequential": {
+                    "wall_s": seq_wall,
+                    "pairs_per_s": frames / seq_wall,
+                    "ms_per_pair": seq_per_frame,
+                    "network_ms": seq_network,
+                    "outside_network_ms": seq_per_frame - seq_network,
+                },
                 "runs": len(runs),
                 "wall_s": wall,
                 "cpu_s": statistics.median(r["cpu_s"] for r in runs),
@@ -373,11 +407,16 @@ def run(
 
 
 def print_method(method: str, r: dict[str, Any]) -> None:
+    s = r["sequential"]
     print(
         f"\nmethod {method}: {r['frames']} pairs, {r['objects']} estimates; median of {r['runs']} "
         f"runs {r['wall_s']:.2f} s wall ({r['cpu_s']:.2f} s CPU) -> {r['pairs_per_s']:.1f} "
         f"pairs/s, {r['ms_per_pair']:.1f} ms/pair, {r['outside_network_ms']:.1f} ms outside the "
-        "network"
+        f"network (network {r['network_ms']:.1f} ms)\n"
+        f"  sequential (--no-pipeline): {s['pairs_per_s']:.1f} pairs/s, {s['ms_per_pair']:.1f} "
+        f"ms/pair, {s['outside_network_ms']:.1f} ms outside the network; pipelined / sequential "
+        f"throughput {r['pairs_per_s'] / s['pairs_per_s']:.2f}x\n"
+        "  stages of the sequential runs:"
     )
     print(f"  {'stage':<15} {'ms/pair':>8} {'share':>6}  {'median ms (process)':>19}")
     medians = {PERCEPTION.get(k, k.removesuffix("_ms")): v for k, v in r["median_ms"].items()}

@@ -189,6 +189,16 @@ def _yaw_of_optical_axis(camera_pose: np.ndarray) -> float:
     return math.atan2(float(z_axis[1]), float(z_axis[0]))
 
 
+@dataclass(frozen=True)
+class FrameDetections:
+    """One frame's detections: ``left``/``right`` lists of ``Detection`` (``right`` empty
+    when detecting in the left image only); ``ms``: the detector's wall time."""
+
+    left: list[Detection]
+    right: list[Detection]
+    ms: float
+
+
 class FrameProcessor:
     """Detection + estimation + cylinders for single frames.
 
@@ -235,32 +245,42 @@ class FrameProcessor:
             self._note_once(notes, f"{link}: {exc}", key=f"{link}: {type(exc).__name__}")
             return None
 
-    def perceive(self, frame: Any) -> Perception:
-        """Run the stateless part of the pipeline on one ``SensorFrame``."""
+    def detect(self, frame: Any) -> FrameDetections:
+        """Only the detector's part of :meth:`perceive` for one ``SensorFrame``: no TF, no
+        notes, no shared state, so it may run in another thread, a frame ahead of
+        :meth:`perceive` (which then takes the result as ``detections``)."""
+        stereo = frame.stereo
+        t0 = time.perf_counter()
+        if stereo_problems(stereo)[0] is not None:
+            return FrameDetections([], [], 0.0)
+        left_rgb, right_rgb = stereo.left.data, stereo.right.data
+        if left_rgb.ndim == 2:  # mono/IR: the detector wants three channels
+            left_rgb = np.repeat(left_rgb[..., None], 3, axis=2)
+            right_rgb = np.repeat(right_rgb[..., None], 3, axis=2)
+        if self.left_only:
+            left_dets, right_dets = self.detector.detect(left_rgb), []
+        else:
+            left_dets, right_dets = self.detector.detect_pair(left_rgb, right_rgb)
+        return FrameDetections(list(left_dets), list(right_dets), (time.perf_counter() - t0) * 1e3)
+
+    def perceive(self, frame: Any, detections: FrameDetections | None = None) -> Perception:
+        """Run the stateless part of the pipeline on one ``SensorFrame``; ``detections``: the
+        frame's :meth:`detect` result when it already ran (default: run it here)."""
         p = self.params
         notes: list[str] = []
         timings: dict[str, float] = {}
         stereo = frame.stereo
-        t0 = time.perf_counter()
         # A frame that cannot be detected in or estimated is noted (once per problem) and
         # goes on without objects; its LiDAR, poses and the costmaps still count.
         image_problem, calibration_problem = stereo_problems(stereo)
         for problem in (image_problem, calibration_problem):
             if problem is not None:
                 self._note_once(notes, problem)
-        left_dets: list[Detection] = []
-        right_dets: list[Detection] = []
-        if image_problem is None:
-            left_rgb, right_rgb = stereo.left.data, stereo.right.data
-            if left_rgb.ndim == 2:  # mono/IR: the detector wants three channels
-                left_rgb = np.repeat(left_rgb[..., None], 3, axis=2)
-                right_rgb = np.repeat(right_rgb[..., None], 3, axis=2)
-            if self.left_only:
-                left_dets, right_dets = self.detector.detect(left_rgb), []
-            else:
-                left_dets, right_dets = self.detector.detect_pair(left_rgb, right_rgb)
+        if detections is None:
+            detections = self.detect(frame)
+        left_dets, right_dets = detections.left, detections.right
+        timings["detect_ms"] = detections.ms
         t1 = time.perf_counter()
-        timings["detect_ms"] = (t1 - t0) * 1e3
 
         camera_pose = self._lookup(
             notes, stereo.left_info.frame_id or stereo.left.frame_id, frame.stamp_ns

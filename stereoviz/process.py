@@ -6,6 +6,7 @@ Both stream the recording frame by frame (memory flat in its length) through
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import time
@@ -272,8 +273,15 @@ def process_recording(
     progress: bool = True,
     detector: Any = None,
     overrides: dict[str, str] | None = None,
+    pipelined: bool = True,
 ) -> ProcessSummary:
-    """Run the pipeline over a recording and write an annotated MCAP (see the README)."""
+    """Run the pipeline over a recording and write an annotated MCAP (see the README).
+
+    ``pipelined``: read + decode and detection run in two background threads, a frame or two
+    ahead of the main thread's estimation, costmaps and writing (same output, in the same
+    order; see :mod:`stereoviz.background`); False runs every stage in turn in this thread.
+    """
+    from stereoviz.background import background_map
     from stereoviz.io.mcap_reader import Recording
     from stereoviz.io.mcap_writer import RecordingWriter
 
@@ -306,42 +314,78 @@ def process_recording(
         bar = Progress(len(stamps), progress)
         stage: dict[str, list[float]] = {}
         period_ns = int(1e9 / costmap_rate_hz) if costmap_rate_hz > 0 else None
-        last_costmap: int | None = None
         layers_out = tuple(layers)
         with RecordingWriter(out, metadata={"stereoviz": "process", "input": inp.name}) as writer:
             if copy_inputs:
                 _copy_inputs(rec, writer, start_ns, end_ns)
-            for frame in rec.frames(start_ns, end_ns):
-                t0 = time.perf_counter()
-                per = processor.perceive(frame)
-                timeline.append(per)
-                due = period_ns is not None and (
-                    last_costmap is None or frame.stamp_ns - last_costmap >= period_ns
+            frames = rec.frames(start_ns, end_ns)
+            if pipelined:
+                detected = background_map(
+                    lambda f: (f, processor.detect(f)),
+                    background_map(None, frames, name="read"),
+                    name="detect",
                 )
-                t1 = time.perf_counter()
-                layers = timeline.layers_now() if due else None
-                t2 = time.perf_counter()
-                _write_frame_outputs(writer, frame, per, layers, layers_out)
-                if due:
-                    last_costmap = frame.stamp_ns
-                t3 = time.perf_counter()
-                for k, v in per.timings.items():
-                    stage.setdefault(k, []).append(v)
-                perceive_ms = (t1 - t0) * 1e3 - sum(per.timings.values())
-                stage.setdefault("costmap_ms", []).append(perceive_ms + (t2 - t1) * 1e3)
-                stage.setdefault("write_ms", []).append((t3 - t2) * 1e3)
-                summary.frames += 1
-                summary.objects += len(per.estimates)
-                for note in per.notes:
-                    if note not in summary.notes:
-                        summary.notes.append(note)
-                bar.update(summary.frames)
+            else:
+                detected = ((f, None) for f in frames)
+            with contextlib.closing(detected):  # stops the threads on an error or ^C
+                _process_frames(
+                    detected,
+                    processor,
+                    timeline,
+                    writer,
+                    summary,
+                    stage,
+                    bar,
+                    layers_out,
+                    period_ns,
+                )
             bar.close()
         summary.notes.extend(n for n in rec.damage if n not in summary.notes)
     summary.seconds = time.perf_counter() - t_start
     summary.stage_ms = {k: float(np.median(v)) for k, v in stage.items()}
     summary.outputs.append(str(out))
     return summary
+
+
+def _process_frames(
+    detected: Any,
+    processor: FrameProcessor,
+    timeline: CostmapTimeline,
+    writer: Any,
+    summary: ProcessSummary,
+    stage: dict[str, list[float]],
+    bar: Progress,
+    layers_out: tuple[str, ...],
+    period_ns: int | None,
+) -> None:
+    last_costmap: int | None = None
+    for frame, detections in detected:
+        t0 = time.perf_counter()
+        per = processor.perceive(frame, detections)
+        timeline.append(per)
+        due = period_ns is not None and (
+            last_costmap is None or frame.stamp_ns - last_costmap >= period_ns
+        )
+        t1 = time.perf_counter()
+        layers = timeline.layers_now() if due else None
+        t2 = time.perf_counter()
+        _write_frame_outputs(writer, frame, per, layers, layers_out)
+        if due:
+            last_costmap = frame.stamp_ns
+        t3 = time.perf_counter()
+        for k, v in per.timings.items():
+            stage.setdefault(k, []).append(v)
+        # Timings of stages that ran in this thread (detection may have run ahead).
+        here = sum(v for k, v in per.timings.items() if detections is None or k != "detect_ms")
+        perceive_ms = (t1 - t0) * 1e3 - here
+        stage.setdefault("costmap_ms", []).append(perceive_ms + (t2 - t1) * 1e3)
+        stage.setdefault("write_ms", []).append((t3 - t2) * 1e3)
+        summary.frames += 1
+        summary.objects += len(per.estimates)
+        for note in per.notes:
+            if note not in summary.notes:
+                summary.notes.append(note)
+        bar.update(summary.frames)
 
 
 def export_at(

@@ -163,14 +163,19 @@ def test_bench_process_runs_on_tiny_inputs(tiny: Path, capsys: pytest.CaptureFix
     assert "method analytic" in out and "cProfile" in out
     r = result["methods"]["analytic"]
     assert r["frames"] == frames == 10
-    # Warm-up (all of a recording this short), the timed run, the profiled run; with the
-    # shipped detector present it runs instead of the stand-in.
+    # Warm-up (all of a recording this short), the pipelined and the sequential timed runs,
+    # the profiled run; with the shipped detector present it runs instead of the stand-in.
     if result["stand_in_detector"]:
-        assert result["stand_in"] == {"calls": 3 * frames, "misses": 0}
+        assert result["stand_in"] == {"calls": 4 * frames, "misses": 0}
     else:
         assert result["shipped_detector"] and "stand_in" not in result
     assert list(r["stage_ms"]) == list(p.STAGES)
-    assert sum(r["stage_ms"].values()) == pytest.approx(r["ms_per_pair"])
+    # The stage breakdown comes from the sequential runs and adds up to their time per pair.
+    seq = r["sequential"]
+    assert sum(r["stage_ms"].values()) == pytest.approx(seq["ms_per_pair"])
+    assert seq["pairs_per_s"] == pytest.approx(frames / seq["wall_s"])
+    assert r["outside_network_ms"] == pytest.approx(r["ms_per_pair"] - r["network_ms"])
+    assert "pipelined / sequential throughput" in out
     assert "tottime" in result["profile"]["text"]
 
 

@@ -30,6 +30,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-copy", action="store_true", help="write only the derived topics, not the inputs"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--no-pipeline",
+        action="store_true",
+        help="run every stage in turn in one thread (default: reading and detection run a "
+        "frame ahead in background threads; same output)",
+    )
     add_pipeline_arguments(parser)
 
 
@@ -56,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
         left_only=args.left_only,
         progress=not args.quiet,
         overrides=topic_overrides(args),
+        pipelined=not args.no_pipeline,
     )
     stages = ", ".join(f"{k[:-3]} {v:.1f}" for k, v in summary.stage_ms.items())
     print(

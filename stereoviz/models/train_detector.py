@@ -115,16 +115,15 @@ def train_detector(
     patience: int = 100,
     extra: dict[str, Any] | None = None,
 ) -> TrainResult:
-    """Train ``model`` on ``data_yaml`` and export
-    the best weights to ONNX at ``output``.
+    """Train ``model`` on ``data_yaml`` and export the best weights to ONNX at ``output``.
 
     ``model``: an Ultralytics model yaml (built from scratch, nothing downloaded) or a ``.pt``
-    checkpoint whose weights training starts from. ``imgsz``: square training size; ``export_imgsz``: (h, w) of the export (default
-    (imgsz, imgsz)). ``dynamic=True`` exports a free batch (so a stereo pair runs as one batch)
-    and free height/width (:class:`Detector` then letterboxes to the minimum rectangle, as
-    Ultralytics' predictor does). ``extra``: further Ultralytics train arguments. The class
-    names go into the ONNX metadata and, for reading without onnxruntime, into
-    ``<output stem>.names.yaml``.
+    checkpoint whose weights training starts from. ``imgsz``: square training size;
+    ``export_imgsz``: (h, w) of the export (default (imgsz, imgsz)). ``dynamic=True`` exports a
+    free batch (so a stereo pair runs as one batch) and free height/width (:class:`Detector`
+    then letterboxes to the minimum rectangle, as Ultralytics' predictor does). ``extra``:
+    further Ultralytics train arguments. The class names go into the ONNX metadata and, for
+    reading without onnxruntime, into ``<output stem>.names.yaml``.
     """
     check_dataset(data_yaml)
     data_yaml = Path(data_yaml).resolve()

@@ -142,3 +142,60 @@ def test_time_out_of_range(tmp_path: Path) -> None:
 
     with pytest.raises(ConfigError, match=r"time 99.0 s: expected 0 … "):
         export_at(REC, 99.0, tmp_path, detector=FixedBoxes(), method="analytic")
+
+
+class ContentBoxes:
+    """A stand-in whose boxes depend on the image (so frames out of order would show)."""
+
+    def __init__(self, fail_at: int | None = None) -> None:
+        self.calls = 0
+        self.fail_at = fail_at
+
+    def detect_pair(self, left, right):  # noqa: ANN001, ANN201
+        self.calls += 1
+        if self.fail_at is not None and self.calls == self.fail_at:
+            raise RuntimeError("detector blew up")
+        x = 200.0 + float(left[::8, ::8].mean())
+        return (
+            [Detection(0, "bottle", 0.9, (x, 250.0, x + 20.0, 300.0))],
+            [Detection(0, "bottle", 0.9, (x - 20.0, 250.0, x, 300.0))],
+        )
+
+
+def _messages(path: Path) -> list[tuple[str, int, bytes]]:
+    from mcap.reader import make_reader
+
+    with path.open("rb") as f:
+        return [
+            (ch.topic, m.log_time, bytes(m.data))
+            for _, ch, m in make_reader(f).iter_messages(log_time_order=False)
+        ]
+
+
+def test_pipelined_output_equals_sequential(tmp_path: Path) -> None:
+    outs = {}
+    for pipelined in (True, False):
+        out = tmp_path / f"out_{pipelined}.mcap"
+        summary = process_recording(
+            REC, out, end_s=1.55, detector=ContentBoxes(), method="analytic", progress=False,
+            pipelined=pipelined,
+        )  # fmt: skip
+        assert summary.frames == 16
+        assert summary.stage_ms["costmap_ms"] >= 0.0  # detection time not counted twice
+        outs[pipelined] = _messages(out)
+    assert len(outs[True]) == len(outs[False]) > 16 * 6
+    assert outs[True] == outs[False]
+
+
+def test_detector_error_mid_run_stops_cleanly_and_writes_nothing(tmp_path: Path) -> None:
+    import threading
+
+    out = tmp_path / "out.mcap"
+    with pytest.raises(RuntimeError, match="detector blew up"):
+        process_recording(
+            REC, out, end_s=2.0, detector=ContentBoxes(fail_at=6), method="analytic",
+            progress=False,
+        )  # fmt: skip
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []  # no temp file left either
+    assert not [t for t in threading.enumerate() if t.name.startswith("stereoviz-")]
