@@ -4,7 +4,8 @@ An optional extra: Ultralytics (AGPL-3.0, with torch and torchvision) is importe
 :func:`train_detector`, never at run time; the exported ONNX runs on onnxruntime alone.
 
 Nothing is downloaded: the network is built from its yaml (``yolov8n.yaml``) with
-``pretrained=False``; ``amp=False`` skips the AMP check (it fetches ``yolo11n.pt``);
+``pretrained=False`` (a ``.pt`` model keeps its weights: ``pretrained=True``);
+``amp=False`` skips the AMP check (it fetches ``yolo11n.pt``);
 ``plots=False`` and a private ``YOLO_CONFIG_DIR`` holding a font stop the font download that
 Ultralytics' dataset check and plots start (``Arial.ttf``); ``YOLO_OFFLINE`` and
 ``YOLO_AUTOINSTALL=False`` stop its online checks and pip installs; settings ``sync=False``
@@ -155,7 +156,9 @@ def train_detector(
         project=str(project),
         name=name,
         exist_ok=True,
-        pretrained=False,
+        # False: the yaml's fresh weights (nothing fetched). A checkpoint's weights only count
+        # with True (Ultralytics 8.4 drops them when pretrained is False).
+        pretrained=str(model).endswith(".pt"),
         amp=False,
         plots=False,
         patience=patience,

@@ -570,3 +570,61 @@ def test_commands_import_nothing_heavy():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
     assert out.stdout.strip() == "[]", out.stderr
+
+
+@pytest.mark.parametrize(("model", "pretrained"), [("yolov8n.yaml", False), ("last.pt", True)])
+def test_train_detector_keeps_checkpoint_weights_only_for_a_pt(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, model: str, pretrained: bool
+):
+    """A yaml trains from fresh weights; a .pt continues from its weights (Ultralytics 8.4
+    drops a checkpoint's weights when ``pretrained`` is False)."""
+    import importlib.util
+    import types
+
+    from stereoviz.models import train_detector as td
+
+    calls: dict[str, object] = {}
+    run = tmp_path / "run"
+    (run / "weights").mkdir(parents=True)
+    (run / "weights" / "best.pt").write_bytes(b"w")
+    exported = tmp_path / "best.onnx"
+    exported.write_bytes(b"onnx")
+
+    class FakeYOLO:
+        names = {0: "cone"}
+
+        def __init__(self, path: str, task: str) -> None:
+            calls.setdefault("loaded", []).append(path)  # type: ignore[union-attr]
+
+        def train(self, **kw: object) -> None:
+            calls["train"] = kw
+            self.trainer = types.SimpleNamespace(
+                save_dir=str(run), best=str(run / "weights" / "best.pt"), last="", metrics={}
+            )
+
+        def export(self, **kw: object) -> str:
+            calls["export"] = kw
+            return str(exported)
+
+    fake = types.ModuleType("ultralytics")
+    fake.YOLO = FakeYOLO  # type: ignore[attr-defined]
+    utils = types.ModuleType("ultralytics.utils")
+    utils.SETTINGS = {}  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "ultralytics", fake)
+    monkeypatch.setitem(sys.modules, "ultralytics.utils", utils)
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        td.importlib.util, "find_spec", lambda n: object() if n == "ultralytics" else real(n)
+    )
+    monkeypatch.setattr(td, "_offline_environment", lambda config_dir: None)  # needs matplotlib
+    data = write_yolo_dataset(tmp_path / "d")
+    res = td.train_detector(
+        data, tmp_path / "out.onnx", model=model, epochs=1, project=tmp_path / "p",
+        export_imgsz=(288, 384),
+    )  # fmt: skip
+    train = calls["train"]
+    assert isinstance(train, dict)
+    assert train["pretrained"] is pretrained
+    assert calls["loaded"] == [model, str(run / "weights" / "best.pt")]
+    assert calls["export"]["imgsz"] == (288, 384)  # type: ignore[index]
+    assert res.onnx.read_bytes() == b"onnx" and res.names == {0: "cone"}
