@@ -383,9 +383,11 @@ def _origin(obs: Observation) -> np.ndarray:
     return o
 
 
-def _raytrace_freespace(
-    costmap: Costmap2D, origin: np.ndarray, pts: np.ndarray, p: ObstacleLayerParams
-) -> None:
+def _ray_ends(
+    costmap: Costmap2D, origin: np.ndarray, pts: np.ndarray
+) -> tuple[int, int, np.ndarray, np.ndarray] | None:
+    """Sensor cell and the (N,) end cells of its rays, as ``raytraceFreespace`` computes them
+    (end points clipped onto the map); None when the origin is off the map (warned)."""
     g = costmap.grid
     x0, y0, ok = g.world_to_map(origin[0], origin[1])
     if not bool(ok):
@@ -394,11 +396,9 @@ def _raytrace_freespace(
             f"({g.origin_x:.2f}, {g.origin_y:.2f}) to ({g.origin_x + g.size_x_m:.2f}, "
             f"{g.origin_y + g.size_y_m:.2f}); no ray tracing for this observation",
             RecordingWarning,
-            stacklevel=3,
+            stacklevel=4,
         )
-        return
-    if len(pts) == 0:
-        return
+        return None
     wx, wy = clip_ray_ends(
         float(origin[0]),
         float(origin[1]),
@@ -410,11 +410,26 @@ def _raytrace_freespace(
         g.origin_y + g.height * g.resolution,
     )
     x1, y1, valid = g.world_to_map(wx, wy)
+    return int(x0), int(y0), x1[valid], y1[valid]
+
+
+def _raytrace_freespace(
+    costmap: Costmap2D, origin: np.ndarray, pts: np.ndarray, p: ObstacleLayerParams
+) -> None:
+    ends = _ray_ends(costmap, origin, pts)
+    if ends is None or len(ends[2]) == 0:
+        return
+    x0, y0, x1, y1 = ends
+    g = costmap.grid
+    # A ray depends only on its start and end cells, so one ray per distinct end cell clears
+    # exactly nav2's cells: a dense cloud (the stereo cylinders: ~9,000 points in ~200
+    # cells) or close LiDAR returns cost one ray per cell.
+    cells = np.unique(y1 * g.width + x1)
     offsets = raytrace_offsets(
-        int(x0),
-        int(y0),
-        x1[valid],
-        y1[valid],
+        x0,
+        y0,
+        cells % g.width,
+        cells // g.width,
         g.width,
         max_length=g.cell_distance(p.raytrace_max_range),
         min_length=g.cell_distance(p.raytrace_min_range),
@@ -433,30 +448,6 @@ def _mark(costmap: Costmap2D, origin: np.ndarray, pts: np.ndarray, p: ObstacleLa
     costmap.costs[my[valid], mx[valid]] = LETHAL_OBSTACLE
 
 
-def _one_point_per_cell(
-    grid: GridSpec, origin: np.ndarray, pts: np.ndarray, p: ObstacleLayerParams
-) -> np.ndarray:
-    """The height-gated points reduced to the one nearest the sensor in each on-map cell.
-
-    Clearing traces the same ray for every point of a cell and marking sets the cell, so with
-    ``obstacle_min_range == 0`` the nearest point decides both exactly: it passes the
-    ``obstacle_max_range`` gate whenever any point of the cell does. A dense cloud (the stereo
-    cylinders: ~9,000 points in ~200 cells) then costs one ray per cell. Off-map points are kept.
-    """
-    if len(pts) < 2 or p.obstacle_min_range > 0:
-        return pts
-    mx, my, valid = grid.world_to_map(pts[:, 0], pts[:, 1])
-    if not valid.any():
-        return pts
-    on = pts[valid]
-    d2 = np.sum(np.square(on - origin), axis=1)
-    cell = my[valid] * grid.width + mx[valid]
-    order = np.lexsort((d2, cell))  # by cell, nearest first
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = cell[order][1:] != cell[order][:-1]
-    return np.concatenate([on[order[first]], pts[~valid]])
-
-
 def apply_observations(
     costmap: Costmap2D, observations: Iterable[Observation] | Observation
 ) -> None:
@@ -467,11 +458,7 @@ def apply_observations(
     """
     if isinstance(observations, Observation):
         observations = [observations]
-    obs = [
-        (o, origin, _one_point_per_cell(costmap.grid, origin, _gated_points(o), o.params))
-        for o in observations
-        for origin in (_origin(o),)
-    ]
+    obs = [(o, origin, _gated_points(o)) for o in observations for origin in (_origin(o),)]
     for o, origin, pts in obs:
         if o.params.clearing:
             _raytrace_freespace(costmap, origin, pts, o.params)

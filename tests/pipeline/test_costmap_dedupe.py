@@ -1,4 +1,4 @@
-"""One ray per cell: reducing a dense cloud to the nearest point per cell changes nothing."""
+"""One ray per end cell: clearing a dense cloud with one ray per distinct cell changes nothing."""
 
 from __future__ import annotations
 
@@ -6,19 +6,27 @@ import numpy as np
 import pytest
 
 from stereoviz.pipeline import costmap as cm
+from stereoviz.pipeline.raytrace import raytrace_cells
 
 
 def _reference(grid: cm.GridSpec, origin: np.ndarray, pts: np.ndarray, p: cm.ObstacleLayerParams):
-    """Clear then mark with every point (the reduction bypassed)."""
+    """Clear with one ray per point (as nav2's loop does), then mark."""
     c = cm.Costmap2D(grid, track_unknown_space=True)
     gated = cm._gated_points(cm.Observation(origin, pts, p))
-    cm._raytrace_freespace(c, origin, gated, p)
+    x0, y0, x1, y1 = cm._ray_ends(c, origin, gated)
+    for ex, ey in zip(x1, y1, strict=True):
+        cells = raytrace_cells(
+            x0, y0, np.array([ex]), np.array([ey]),
+            max_length=grid.cell_distance(p.raytrace_max_range),
+            min_length=grid.cell_distance(p.raytrace_min_range),
+        )  # fmt: skip
+        c.costs[cells.y, cells.x] = cm.FREE_SPACE
     cm._mark(c, origin, gated, p)
     return c.costs
 
 
-@pytest.mark.parametrize("seed", range(5))
-def test_dense_cloud_gives_the_same_layer(seed: int) -> None:
+@pytest.mark.parametrize(("seed", "min_range"), [(0, 0.0), (1, 0.0), (2, 0.0), (3, 0.4), (4, 0.9)])
+def test_dense_cloud_gives_the_same_layer(seed: int, min_range: float) -> None:
     rng = np.random.default_rng(seed)
     grid = cm.GridSpec(0.05, 160, 120, -4.0, -3.0)
     origin = np.array([0.1, 0.2, 0.5])
@@ -33,12 +41,10 @@ def test_dense_cloud_gives_the_same_layer(seed: int) -> None:
     )
     p = cm.ObstacleLayerParams(
         clearing=True, marking=True, obstacle_max_range=3.2, raytrace_max_range=3.5,
-        max_obstacle_height=2.0,
+        max_obstacle_height=2.0, obstacle_min_range=min_range, raytrace_min_range=min_range / 2,
     )  # fmt: skip
     fast = cm.Costmap2D(grid, track_unknown_space=True)
     cm.update_obstacle_layer(fast, origin, pts, p)
     assert np.array_equal(fast.costs, _reference(grid, origin, pts, p))
-    reduced = cm._one_point_per_cell(
-        grid, origin, cm._gated_points(cm.Observation(origin, pts, p)), p
-    )
-    assert len(reduced) < len(pts) / 4
+    x0, y0, x1, y1 = cm._ray_ends(fast, origin, cm._gated_points(cm.Observation(origin, pts, p)))
+    assert len(np.unique(y1 * grid.width + x1)) < len(x1) / 4  # the clusters share cells
