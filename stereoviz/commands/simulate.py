@@ -48,6 +48,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-shadows", action="store_true", help="skip shadow rays (faster)")
     parser.add_argument(
+        "--raw-images",
+        action="store_true",
+        help="record raw images as an unrectified stereo camera gives them (wide-lens "
+        "plumb_bob distortion, cameras 0.37 deg apart) with their camera_calibration "
+        "CameraInfo (K, D, R, P); stereoviz rectifies them",
+    )
+    parser.add_argument(
+        "--lidar3d",
+        type=int,
+        default=None,
+        metavar="BEAMS",
+        help="replace the 2-D /scan with a BEAMS-beam 3-D LiDAR (e.g. 16: Velodyne VLP-16 "
+        "/ Ouster OS1-16 style, +-15 deg, at --lidar-rate) on /velodyne_points "
+        "(PointCloud2 x, y, z, intensity; frame velodyne)",
+    )
+    parser.add_argument(
+        "--lidar3d-columns",
+        type=int,
+        default=1024,
+        metavar="N",
+        help="3-D LiDAR azimuth steps per revolution (default 1024; 512 halves the size)",
+    )
+    parser.add_argument(
         "--dataset",
         choices=("detector", "calibration"),
         help="write a training dataset instead of a recording",
@@ -128,6 +151,11 @@ def run(args: argparse.Namespace) -> int:
     if not args.output:
         raise ConfigError("simulate: expected -o/--output; found none")
     if args.dataset:
+        if args.raw_images or args.lidar3d is not None:
+            raise ConfigError(
+                "simulate --dataset: --raw-images and --lidar3d apply to recordings only; "
+                "found them with --dataset"
+            )
         if args.world:
             raise ConfigError(
                 f"simulate --dataset: expected no world (datasets use generated "
@@ -167,13 +195,21 @@ def run(args: argparse.Namespace) -> int:
 
     world = load_world(args.world)  # before the heavy imports: bad worlds fail fast
 
-    from stereoviz.sim.rig import LidarConfig, RigConfig
+    from stereoviz.sim.lens import RawStereoConfig
+    from stereoviz.sim.rig import Lidar3DConfig, LidarConfig, RigConfig
     from stereoviz.sim.simulate import SimulationConfig, simulate_recording
 
+    lidar3d = None
+    if args.lidar3d is not None:
+        lidar3d = Lidar3DConfig(
+            beams=args.lidar3d, columns=args.lidar3d_columns, rate_hz=args.lidar_rate
+        )
     rig = RigConfig(
         calibration=_calibration(args),
         camera_rate_hz=args.camera_rate,
         lidar=LidarConfig(rate_hz=args.lidar_rate),
+        raw=RawStereoConfig() if args.raw_images else None,
+        lidar3d=lidar3d,
     )
     cfg = SimulationConfig(
         duration_s=args.duration,

@@ -8,12 +8,17 @@ YOLO labels and detector outputs use), so it is truncated at the image border by
 
 Occlusion = 1 − visible pixels / pixels of the object rendered alone (rays cast only inside the
 object's projected bounding rectangle, against a scene holding just that object).
+
+For a raw (distorted) camera everything is in raw-image pixels: the render's ids are per raw
+pixel, and the bounding rectangle is the set of raw pixels whose rays pass inside the object's
+normalised-coordinate bounds.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from stereoviz.sim.lens import RawCamera
 from stereoviz.sim.render import VOLUME_HIDES, RenderResult, make_rays, volume_alpha
 from stereoviz.sim.rig import PinholeCamera
 from stereoviz.sim.scene import SceneObject, SimScene
@@ -22,11 +27,13 @@ from stereoviz.types import BoxAnnotation
 VISIBLE_ALPHA = 0.15  # a volume pixel counts as visible above this opacity
 
 
-def projected_rect(camera: PinholeCamera, pose: np.ndarray, points: np.ndarray):
+def projected_rect(camera: PinholeCamera | RawCamera, pose: np.ndarray, points: np.ndarray):
     """Pixel rectangle ``(y0, y1, x0, x1)`` (clipped) covering ``points`` (N, 3) world, and
     whether the unclipped projection leaves the image; None when nothing is in front.
 
-    ``pose``: (4, 4) optical → world.
+    ``pose``: (4, 4) optical → world. For a raw camera the rectangle holds every pixel whose ray
+    passes inside the points' normalised bounds, and "leaves the image" means it reaches the
+    border (the distorted projection outside the image is not defined by the calibration).
     """
     pc = (np.asarray(points, dtype=np.float64) - pose[:3, 3]) @ pose[:3, :3]
     z = pc[:, 2]
@@ -35,6 +42,14 @@ def projected_rect(camera: PinholeCamera, pose: np.ndarray, points: np.ndarray):
     if np.any(z <= 0.01):
         # straddles the camera plane: the projection is unbounded on some side
         return (0, camera.height, 0, camera.width), True
+    if isinstance(camera, RawCamera):
+        xn, yn = pc[:, 0] / z, pc[:, 1] / z
+        rect = camera.pixel_rect(xn.min(), xn.max(), yn.min(), yn.max())
+        if rect is None:
+            return None
+        y0, y1, x0, x1 = rect
+        truncated = x0 == 0 or y0 == 0 or x1 == camera.width or y1 == camera.height
+        return rect, truncated
     u = camera.fx * pc[:, 0] / z + camera.cx + 0.5  # + 0.5: pixel-centre → pixel-edge coords
     v = camera.fy * pc[:, 1] / z + camera.cy + 0.5
     x0, x1 = int(np.floor(u.min())), int(np.ceil(u.max()))
@@ -48,7 +63,12 @@ def projected_rect(camera: PinholeCamera, pose: np.ndarray, points: np.ndarray):
 
 
 def _alone_pixels(
-    scene: SimScene, obj: SceneObject, camera: PinholeCamera, pose: np.ndarray, rect, time_s: float
+    scene: SimScene,
+    obj: SceneObject,
+    camera: PinholeCamera | RawCamera,
+    pose: np.ndarray,
+    rect,
+    time_s: float,
 ) -> int:
     y0, y1, x0, x1 = rect
     rays = make_rays(camera, pose, slice(y0, y1), slice(x0, x1))
@@ -63,7 +83,7 @@ def _alone_pixels(
 def object_boxes(
     scene: SimScene,
     result: RenderResult,
-    camera: PinholeCamera,
+    camera: PinholeCamera | RawCamera,
     pose: np.ndarray,
     *,
     time_s: float = 0.0,

@@ -9,7 +9,9 @@ the ray (chord through a 1 − r²/R² density profile, modulated by drifting 3-
 the first solid, and blended back to front.
 
 Directions are scaled so the optical-frame z component is 1: the ray parameter ``t`` of a hit
-*is* its depth Z in the camera optical frame.
+*is* its depth Z in the camera optical frame. A :class:`~stereoviz.sim.lens.RawCamera` (a raw,
+distorted camera) casts each pixel's undistorted ray instead of the pinhole one, so its render is
+exactly the distorted view (rectangles that bound what a pixel can see are found per pixel too).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from stereoviz.sim.lens import RawCamera
 from stereoviz.sim.rig import PinholeCamera
 from stereoviz.sim.scene import SimScene, Volume
 from stereoviz.sim.textures import sample
@@ -67,12 +70,23 @@ def _pixel_offsets(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
     return x, y
 
 
-def make_rays(camera: PinholeCamera, pose: np.ndarray, rows=None, cols=None) -> np.ndarray:
+def make_rays(
+    camera: PinholeCamera | RawCamera, pose: np.ndarray, rows=None, cols=None
+) -> np.ndarray:
     """(N, 6) float32 world rays for ``camera`` at ``pose`` ((4, 4) optical → world), one per
-    pixel centre, row-major. Directions are ``R @ (x, y, 1)`` (optical z = 1, not unit).
+    pixel centre, row-major. Directions are ``R @ (x, y, 1)`` (optical z = 1, not unit), with
+    ``(x, y)`` the pixel's normalised (for a raw camera: undistorted) coordinates.
 
     ``rows``/``cols``: optional slices selecting a sub-rectangle (row-major inside it).
     """
+    if isinstance(camera, RawCamera):
+        grid = camera.normalised()[rows if rows is not None else slice(None)]
+        grid = grid[:, cols if cols is not None else slice(None)]
+        r = pose[:3, :3].astype(np.float32)
+        rays = np.empty((*grid.shape[:2], 6), dtype=np.float32)
+        rays[..., :3] = pose[:3, 3].astype(np.float32)
+        rays[..., 3:] = grid[..., 0:1] * r[:, 0] + grid[..., 1:2] * r[:, 1] + r[:, 2]
+        return rays.reshape(-1, 6)
     x, y = _pixel_offsets(camera)
     x = x[cols] if cols is not None else x
     y = y[rows] if rows is not None else y
@@ -86,7 +100,7 @@ def make_rays(camera: PinholeCamera, pose: np.ndarray, rows=None, cols=None) -> 
 
 def render_view(
     scene: SimScene,
-    camera: PinholeCamera,
+    camera: PinholeCamera | RawCamera,
     pose: np.ndarray,
     *,
     time_s: float = 0.0,
@@ -341,7 +355,7 @@ _RISE = {"smoke": 0.35, "steam": 0.6, "fire": 1.4}  # m/s drift of the noise upw
 _NOISE_SCALE = {"smoke": 0.22, "steam": 0.18, "fire": 0.12}  # m per noise cell
 
 
-def volume_rect(v: Volume, camera: PinholeCamera, pose: np.ndarray):
+def volume_rect(v: Volume, camera: PinholeCamera | RawCamera, pose: np.ndarray):
     """Pixel rectangle (y0, y1, x0, x1) that can see volume ``v``, or None if none can."""
     x, y = v.center
     r = v.radius
@@ -352,6 +366,10 @@ def volume_rect(v: Volume, camera: PinholeCamera, pose: np.ndarray):
         if np.all(pc[:, 2] <= 0.0):
             return None
         return (0, camera.height, 0, camera.width)  # camera near or inside: be conservative
+    if isinstance(camera, RawCamera):
+        xn, yn = pc[:, 0] / pc[:, 2], pc[:, 1] / pc[:, 2]
+        # every pixel whose ray passes inside the corners' normalised bounds (exact, no margin)
+        return camera.pixel_rect(xn.min(), xn.max(), yn.min(), yn.max())
     u = camera.fx * pc[:, 0] / pc[:, 2] + camera.cx
     w = camera.fy * pc[:, 1] / pc[:, 2] + camera.cy
     x0 = int(np.clip(np.floor(u.min()), 0, camera.width))
@@ -474,7 +492,7 @@ def _smoothstep(e0: float, e1: float, x):
 
 def _volumes(
     scene: SimScene,
-    camera: PinholeCamera,
+    camera: PinholeCamera | RawCamera,
     pose: np.ndarray,
     rays: np.ndarray,
     t: np.ndarray,

@@ -208,12 +208,21 @@ class SimScene:
 # --------------------------------------------------------------------------------------------
 
 
-def build_scene(world: World, laser_height: float = 0.25, *, textures: bool = True) -> SimScene:
+def build_scene(
+    world: World,
+    laser_height: float = 0.25,
+    *,
+    textures: bool = True,
+    lidar_band: tuple[float, float] | None = None,
+) -> SimScene:
     """Meshes, textures and casting scenes of ``world``; deterministic given ``world.seed``.
 
     ``laser_height``: the LiDAR scan plane above the floor, metres (decides ``lidar_visible``).
+    ``lidar_band``: instead, the heights ``(low, high)`` a LiDAR-visible part must reach into
+    to count as seen (a 3-D LiDAR: everything above its floor gate).
     ``textures=False`` skips texture images (for id/depth-only renders; geometry is the same).
     """
+    band = lidar_band if lidar_band is not None else (laser_height, laser_height)
     bank = TextureBank(enabled=textures)
     parts: list[Part] = []
     env_rng = np.random.default_rng([world.seed, 0])
@@ -261,7 +270,7 @@ def build_scene(world: World, laser_height: float = 0.25, *, textures: bool = Tr
                 v.seed,
             )
             volumes.append(vol)
-        gt = _ground_truth(oid, built, origin, spec.yaw, [parts[k] for k in idx], laser_height)
+        gt = _ground_truth(oid, built, origin, spec.yaw, [parts[k] for k in idx], band)
         verts = (
             np.concatenate([parts[k].mesh.vertices for k in idx]) if idx else _volume_corners(vol)
         )
@@ -307,12 +316,13 @@ def _ground_truth(
     origin: np.ndarray,
     yaw: float,
     parts: list[Part],
-    laser_height: float,
+    band: tuple[float, float],
 ) -> GroundTruthObject:
     c, s = np.cos(yaw), np.sin(yaw)
     lc = np.asarray(built.gt_center, dtype=np.float64)
     centre = origin + np.array([c * lc[0] - s * lc[1], s * lc[0] + c * lc[1], lc[2]])
-    visible = any(p.lidar and p.mesh.z_range[0] <= laser_height <= p.mesh.z_range[1] for p in parts)
+    lo, hi = band
+    visible = any(p.lidar and p.mesh.z_range[0] <= hi and lo <= p.mesh.z_range[1] for p in parts)
     return GroundTruthObject(
         object_id=oid,
         class_name=built.class_name,

@@ -8,6 +8,13 @@ unsynchronised sensors are); ``/odom`` and ``/tf`` (odom → base_link) at the o
 ``objects`` (MarkerArray, at the start and at ``gt_rate_hz``) and ``left/boxes``,
 ``right/boxes`` (Detection2DArray per camera frame, same stamp as the image).
 
+Raw images (``RigConfig.raw``): the same image topics carry what an unrectified stereo camera
+gives (lens distortion, cameras turned slightly against each other), and ``camera_info`` its
+calibration (K, D plumb_bob, R, P), as a raw driver plus ``camera_calibration`` publish; ground
+truth boxes are in raw-image pixels. A 3-D LiDAR (``RigConfig.lidar3d``) replaces ``/scan``
+with ``/velodyne_points`` (``PointCloud2`` x, y, z, intensity float32, frame ``velodyne``) at
+its own rate, with the same phase.
+
 ``odom`` is the robot's start pose (the robot starts at the odom origin facing +x, as real
 odometry does); all ground truth is expressed in ``odom``. Log times are header stamps plus a
 small per-sensor transport latency. Each message is written as soon as it is made, so memory
@@ -36,7 +43,7 @@ from stereoviz.pipeline.transforms import (
 )
 from stereoviz.sim.groundtruth import object_boxes
 from stereoviz.sim.imaging import SensorModel, encode_jpeg, expose
-from stereoviz.sim.lidar import simulate_scan
+from stereoviz.sim.lidar import simulate_cloud, simulate_scan
 from stereoviz.sim.render import render_view
 from stereoviz.sim.rig import RigConfig
 from stereoviz.sim.robot import Trajectory
@@ -50,6 +57,7 @@ TOPICS = {
     "left_info": "/stereo/left/camera_info",
     "right_info": "/stereo/right/camera_info",
     "scan": "/scan",
+    "points": "/velodyne_points",
     "odom": "/odom",
     "tf": "/tf",
     "tf_static": "/tf_static",
@@ -120,7 +128,7 @@ def _events(cfg: SimulationConfig) -> list[tuple[int, int, str, int]]:
 
     stream("gt", cfg.gt_rate_hz, 0.0, 1)
     stream("odom", rig.odom_rate_hz, 0.0, 2)
-    stream("scan", rig.lidar.rate_hz, _SCAN_PHASE_S, 3)
+    stream("scan", rig.lidar_rate_hz, _SCAN_PHASE_S, 3)
     stream("camera", rig.camera_rate_hz, 0.0, 4)
     heapq.heapify(out)
     return [heapq.heappop(out) for _ in range(len(out))]
@@ -144,7 +152,7 @@ class _Recorder:
         rate = {
             "gt": self.cfg.gt_rate_hz,
             "odom": rig.odom_rate_hz,
-            "scan": rig.lidar.rate_hz,
+            "scan": rig.lidar_rate_hz,
             "camera": rig.camera_rate_hz,
         }[kind]
         phase = _SCAN_PHASE_S if kind == "scan" else 0.0
@@ -206,8 +214,14 @@ class _Recorder:
 
     def scan(self, k: int, log_ns: int) -> None:
         stamp, t = self.stamp("scan", k)
-        pose = self.world_base(t) @ self.rig.laser_pose()
         rng = np.random.default_rng([self.cfg.seed, 3, k])
+        lidar3d = self.rig.lidar3d
+        if lidar3d is not None:
+            pose = self.world_base(t) @ lidar3d.pose()
+            cloud = simulate_cloud(self.scene, pose, lidar3d, stamp, rng)
+            self.put(TOPICS["points"], enc.POINT_CLOUD2, enc.encode_point_cloud(cloud), log_ns)
+            return
+        pose = self.world_base(t) @ self.rig.laser_pose()
         scan = simulate_scan(self.scene, pose, self.rig.lidar, stamp, rng, self.rig.laser_frame)
         self.put(TOPICS["scan"], enc.LASER_SCAN, enc.encode_laser_scan(scan), log_ns)
 
@@ -257,7 +271,7 @@ def simulate_recording(
     """
     cfg = config or SimulationConfig()
     w = world if isinstance(world, World) else load_world(world)
-    scene = build_scene(w, laser_height=cfg.rig.laser_position[2])
+    scene = build_scene(w, laser_height=cfg.rig.laser_position[2], lidar_band=cfg.rig.lidar_band)
     traj = Trajectory(w.path, cfg.duration_s)
     events = _events(cfg)
     n_frames = sum(1 for e in events if e[2] == "camera")
