@@ -19,7 +19,9 @@ import re
 import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from stereoviz.errors import RecordingError, RecordingWarning
 from stereoviz.pipeline.rectify import (
@@ -27,6 +29,7 @@ from stereoviz.pipeline.rectify import (
     check_stereo_calibration,
     describe_distortion,
     plan_rectification,
+    rectify_box,
     rectify_pair,
 )
 from stereoviz.types import CameraInfo, StereoPair
@@ -221,4 +224,24 @@ class StereoRectifier:
                     self._warned.add(text)
                     warnings.warn(text, RecordingWarning, stacklevel=2)
                 continue
-            yield frame if stereo is frame.stereo else replace(frame, stereo=stereo)
+            if stereo is frame.stereo:
+                yield frame
+                continue
+            yield replace(frame, stereo=stereo, **self._rectified_truth(frame, stereo))
+
+    def _rectified_truth(self, frame: SensorFrame, stereo: StereoPair) -> dict[str, Any]:
+        """The simulator's true boxes of the remapped sides, moved into rectified pixels like
+        their images (a box's bent outline is bounded again)."""
+        raw = frame.stereo
+        plan = plan_rectification(
+            raw.left_info, raw.right_info, rectified_sides=self.rectified_sides
+        )
+        out: dict[str, Any] = {}
+        for side, boxes, info, new in (
+            ("left", frame.gt_left, raw.left_info, stereo.left_info),
+            ("right", frame.gt_right, raw.right_info, stereo.right_info),
+        ):
+            if boxes and plan[side]:
+                P = np.asarray(new.P, dtype=np.float64).reshape(3, 4)
+                out[f"gt_{side}"] = [replace(b, box=rectify_box(b.box, info, P)) for b in boxes]
+        return out

@@ -412,6 +412,56 @@ def rectify_image(
     return replace(image, data=out), rectified_info(info, new_P)
 
 
+def rectify_points(points_xy: np.ndarray, info: CameraInfo, new_matrix: np.ndarray) -> np.ndarray:
+    """Raw-image pixels → the pixels where :func:`rectify_image` puts them.
+
+    ``points_xy``: (N, 2) pixel coordinates in the raw image of ``info``; ``new_matrix``: the
+    rectified intrinsics (3, 3), or a projection (3, 4) whose first three columns are used.
+    Returns (N, 2) float64 (``cv2.undistortPoints`` / ``cv2.fisheye.undistortPoints`` with the
+    camera's R, the inverse of the remap tables' mapping).
+    """
+    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 1, 2)
+    if len(pts) == 0:
+        return np.zeros((0, 2))
+    K, D, R, _ = _matrices(info)
+    fisheye, coeffs = _distortion_for_opencv(info, D)
+    new = np.asarray(new_matrix, dtype=np.float64)[:3, :3]
+    if fisheye:
+        out = cv2.fisheye.undistortPoints(pts, K, coeffs, R=R, P=new)
+    else:
+        # OpenCV's default 5 iterations leave ~0.5 px near the corners of a wide lens.
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-9)
+        out = cv2.undistortPoints(pts, K, coeffs, R=R, P=new, criteria=crit)
+    return np.asarray(out, dtype=np.float64).reshape(-1, 2)
+
+
+def rectify_box(
+    box: tuple[float, float, float, float],
+    info: CameraInfo,
+    new_matrix: np.ndarray,
+    samples: int = 9,
+) -> tuple[float, float, float, float]:
+    """The axis-aligned box (x1, y1, x2, y2) around a raw-image box's outline after
+    rectification (distortion bends its edges, so ``samples`` points per edge are mapped),
+    clipped to the rectified image."""
+    x1, y1, x2, y2 = (float(v) for v in box)
+    t = np.linspace(0.0, 1.0, max(int(samples), 2))
+    xs, ys = x1 + (x2 - x1) * t, y1 + (y2 - y1) * t
+    outline = np.concatenate(
+        [
+            np.column_stack([xs, np.full_like(xs, y1)]),
+            np.column_stack([xs, np.full_like(xs, y2)]),
+            np.column_stack([np.full_like(ys, x1), ys]),
+            np.column_stack([np.full_like(ys, x2), ys]),
+        ]
+    )
+    r = rectify_points(outline, info, new_matrix)
+    w, h = _size(info)
+    lo = np.clip(r.min(axis=0), 0.0, [w, h])
+    hi = np.clip(r.max(axis=0), 0.0, [w, h])
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
 def plan_rectification(
     left_info: CameraInfo,
     right_info: CameraInfo,

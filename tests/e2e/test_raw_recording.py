@@ -202,3 +202,24 @@ def test_depth_on_raw_images_matches_the_rectified_twin(twins: tuple[Path, Path]
     assert len(rel) >= 20
     # mean |ΔZ|/Z (the paper's relative error) within 2 %, and most objects far closer
     assert rel.mean() < 0.02 and np.median(rel) < 0.005
+
+
+@pytest.mark.slow
+def test_true_boxes_of_raw_images_come_out_in_rectified_pixels(twins: tuple[Path, Path]) -> None:
+    """The simulator's true boxes are in raw-image pixels; frames from the reader carry them
+    moved with the images, so they sit where the rectified twin has them (up to the twin's
+    other principal point and whole-pixel box extents)."""
+    errors = []
+    with Recording(twins[0]) as rect_rec, Recording(twins[1]) as raw_rec:
+        for f_rect, f_raw in zip(rect_rec.frames(), raw_rec.frames(), strict=True):
+            shift = (f_raw.stereo.left_info.P[:2, 2] - f_rect.stereo.left_info.P[:2, 2]).tolist()
+            for side in ("gt_left", "gt_right"):
+                twin = {b.object_id: b for b in getattr(f_rect, side)}
+                for b in getattr(f_raw, side):
+                    t = twin.get(b.object_id)
+                    if t is None or b.occlusion > 0.3 or (t.box[2] - t.box[0]) < 6:
+                        continue
+                    want = np.array(t.box) + np.array(shift * 2)
+                    errors.append(np.abs(np.array(b.box) - want).max())
+    assert len(errors) >= 10
+    assert np.median(errors) < 1.5, np.round(sorted(errors), 2)

@@ -615,3 +615,33 @@ def test_depth_on_a_raw_recording_matches_its_rectified_twin(tmp_path: Path) -> 
                 np.testing.assert_array_equal(s.left.data, _twin_image("left"))
     assert depths["twin"] == pytest.approx(Z_OBJECT, rel=0.005)
     assert depths["raw"] == pytest.approx(depths["twin"], rel=0.02)
+
+
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_rectify_points_inverts_the_forward_model(model: str, side: str) -> None:
+    from stereoviz.pipeline.rectify import rectify_points
+
+    want = np.array([[x, y] for x in (20.0, 95.5, 160.0, 290.0) for y in (15.0, 120.0, 222.0)])
+    raw = np.array([_raw_position(side, model, x, y) for x, y in want])
+    assert np.abs(raw - want).max() > 5.0  # the lens moves them visibly
+    got = rectify_points(raw, _info(side, model), PC)
+    assert np.abs(got - want).max() < 0.01
+    assert rectify_points(np.zeros((0, 2)), _info(side, model), PC).shape == (0, 2)
+
+
+def test_rectify_box_bounds_the_bent_outline() -> None:
+    from stereoviz.pipeline.rectify import rectify_box
+
+    # A raw box whose rectified outline is known: map the rectified box's corners to raw.
+    corners = [(BOX[0], BOX[1]), (BOX[2], BOX[1]), (BOX[0], BOX[3]), (BOX[2], BOX[3])]
+    raw_corners = np.array([_raw_position("left", "plumb_bob", x, y) for x, y in corners])
+    raw_box = (*raw_corners.min(axis=0), *raw_corners.max(axis=0))
+    got = rectify_box(raw_box, _info("left", "plumb_bob"), _P(0.0))
+    # The rectified box contains the object's box and is no more than a few px larger.
+    assert got[0] <= BOX[0] + 0.01 and got[1] <= BOX[1] + 0.01
+    assert got[2] >= BOX[2] - 0.01 and got[3] >= BOX[3] - 0.01
+    assert max(BOX[0] - got[0], BOX[1] - got[1], got[2] - BOX[2], got[3] - BOX[3]) < 4.0
+    # Clipped to the image.
+    edge = rectify_box((0.0, 0.0, 30.0, 30.0), _info("left", "plumb_bob"), _P(0.0))
+    assert min(edge) >= 0.0
