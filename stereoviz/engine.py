@@ -66,6 +66,10 @@ class EngineParams:
     ``resolution`` (m/cell) and ``padding_m`` of the global grid around the robot's path;
     ``rolling``: a rolling window of ``rolling_size_m`` around the robot instead;
     ``cylinder_spacing`` (m) of the sampled obstacle surfaces; ``fixed_frame`` / ``base_frame``.
+    ``cloud_floor_gate_m``: when the LiDAR is a 3-D PointCloud2, its layer's
+    ``min_obstacle_height`` is raised to at least this (m above the fixed frame's floor), so
+    floor returns are not obstacles, as a nav2 user configures a 3-D LiDAR source; None: the
+    height gates as given (the CLI sets None when ``--min-obstacle-height`` is given).
     """
 
     resolution: float = 0.05
@@ -82,6 +86,7 @@ class EngineParams:
     fixed_frame: str = "odom"
     base_frame: str = "base_link"
     snapshot_every: int = 10
+    cloud_floor_gate_m: float | None = 0.05
 
     def with_(self, **changes: Any) -> EngineParams:
         return replace(self, **changes)

@@ -12,7 +12,7 @@ import sys
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -104,6 +104,7 @@ def build_processor(
     params = params or EngineParams()
     tf = recording.tf_buffer()
     params = resolve_fixed_frame(tf, params)
+    params = _floor_gate_for_clouds(recording, params)
     stamps = recording.frame_stamps()
     if not stamps:
         raise RecordingError(f"{recording.path}: no synchronised stereo pairs to process")
@@ -142,6 +143,23 @@ def build_processor(
         grid = grid_for_path(path, params)
     timeline = CostmapTimeline(grid, params)
     return processor, timeline
+
+
+def _floor_gate_for_clouds(recording: Any, params: EngineParams) -> EngineParams:
+    """A 3-D LiDAR sees the floor: raise its layer's min_obstacle_height to
+    ``params.cloud_floor_gate_m`` (said once) unless the user chose the gates."""
+    gate = params.cloud_floor_gate_m
+    tm = recording.topic_map
+    if gate is None or tm.lidar_kind != "pointcloud" or params.lidar.min_obstacle_height >= gate:
+        return params
+    warnings.warn(
+        f"{recording.path}: LiDAR {tm.lidar} is a 3-D PointCloud2; its returns below {gate:g} m "
+        f"(the floor) are not obstacles (LiDAR min_obstacle_height {gate:g} m; give "
+        "--min-obstacle-height to choose)",
+        RecordingWarning,
+        stacklevel=3,
+    )
+    return params.with_(lidar=replace(params.lidar, min_obstacle_height=gate))
 
 
 def _parse_time(recording: Any, value: float | None) -> int | None:

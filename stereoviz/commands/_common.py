@@ -56,9 +56,10 @@ def add_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--min-obstacle-height",
         type=float,
-        default=0.0,
+        default=None,
         metavar="M",
-        help="nav2 min_obstacle_height for both sources (0.0; ~0.05 for a 3-D LiDAR's floor)",
+        help="nav2 min_obstacle_height for both sources (default 0.0, and 0.05 for a 3-D "
+        "PointCloud2 LiDAR so that its floor returns are not obstacles)",
     )
     g.add_argument(
         "--max-obstacle-height",
@@ -83,6 +84,9 @@ def engine_params(args: argparse.Namespace) -> Any:
     from stereoviz.errors import ConfigError
     from stereoviz.pipeline.inflation import InflationParams
 
+    explicit_min = args.min_obstacle_height is not None
+    if not explicit_min:
+        args.min_obstacle_height = 0.0
     for flag, value in (
         ("--resolution", args.resolution),
         ("--inflation-radius", args.inflation_radius),
@@ -115,6 +119,7 @@ def engine_params(args: argparse.Namespace) -> Any:
             inflation_radius=args.inflation_radius,
             cost_scaling_factor=args.cost_scaling_factor,
         ),
+        cloud_floor_gate_m=None if explicit_min else EngineParams.cloud_floor_gate_m,
     )
 
 

@@ -223,3 +223,38 @@ def test_true_boxes_of_raw_images_come_out_in_rectified_pixels(twins: tuple[Path
                     errors.append(np.abs(np.array(b.box) - want).max())
     assert len(errors) >= 10
     assert np.median(errors) < 1.5, np.round(sorted(errors), 2)
+
+
+@pytest.mark.slow
+def test_a_3d_lidar_gets_a_floor_gate_unless_the_user_sets_one(tmp_path: Path) -> None:
+    import warnings
+
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from stereoviz.errors import RecordingWarning
+
+    def lethal(extra: list[str]) -> tuple[int, list[str]]:
+        out = tmp_path / f"out{len(extra)}.mcap"
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            args = ["process", str(REC), "-o", str(out), "--end", "0.55", "--quiet"]
+            assert main([*args, "--layers", "lidar", *extra]) == 0
+        texts = [str(w.message) for w in caught if issubclass(w.category, RecordingWarning)]
+        with out.open("rb") as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            grids = [
+                np.asarray(m.data)
+                for _, ch, _, m in reader.iter_decoded_messages()
+                if ch.topic == "/costmap/lidar"
+            ]
+        assert grids
+        return int(np.count_nonzero(grids[-1] == 100)), texts
+
+    auto, auto_warnings = lethal([])
+    gated, gated_warnings = lethal(["--min-obstacle-height", "0.05"])
+    floor, _ = lethal(["--min-obstacle-height", "0.0"])
+    assert any("3-D PointCloud2" in t and "below 0.05 m" in t for t in auto_warnings)
+    assert not any("3-D PointCloud2" in t for t in gated_warnings)
+    assert auto == gated
+    assert floor > 1.5 * auto  # a 0.0 gate marks the floor around the robot too
