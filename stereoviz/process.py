@@ -216,10 +216,18 @@ def _write_frame_outputs(
         f"{e.height_m * 100:.0f} cm"
         for e in per.estimates
     ]
+    boxes = [e.left_box for e in per.estimates]
+    raw_info = getattr(frame, "raw_left_info", None)
+    if raw_info is not None:
+        # Foxglove overlays the annotations on the recorded (raw) image: draw them there.
+        from stereoviz.pipeline.rectify import unrectify_box
+
+        P = np.asarray(frame.stereo.left_info.P, dtype=np.float64).reshape(3, 4)
+        boxes = [unrectify_box(b, raw_info, P) for b in boxes]
     writer.write(
         "/stereo/left/annotations",
         enc.IMAGE_ANNOTATIONS,
-        enc.encode_image_annotations([e.left_box for e in per.estimates], labels, None, stamp),
+        enc.encode_image_annotations(boxes, labels, None, stamp),
         stamp,
     )
     # The virtual sensor: cylinder surfaces published from the left camera's frame, so a

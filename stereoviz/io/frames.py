@@ -52,6 +52,8 @@ class SensorFrame:
     ``lidar``/``odom``: the sample nearest ``stamp_ns`` by header stamp (None when the recording
     has none within the association window); ``gt_left``/``gt_right``: the simulator's true
     boxes for each image (None when the recording carries no ground truth).
+    ``raw_left_info``: when stereoviz rectified the left image, the raw camera's CameraInfo
+    (to map rectified pixels back onto the recorded image); None otherwise.
     """
 
     stamp_ns: int
@@ -60,6 +62,7 @@ class SensorFrame:
     odom: Odometry | None = None
     gt_left: list[BoxAnnotation] | None = None
     gt_right: list[BoxAnnotation] | None = None
+    raw_left_info: CameraInfo | None = None
 
 
 class Pending:

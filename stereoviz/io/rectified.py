@@ -227,16 +227,16 @@ class StereoRectifier:
             if stereo is frame.stereo:
                 yield frame
                 continue
-            yield replace(frame, stereo=stereo, **self._rectified_truth(frame, stereo))
+            yield replace(frame, stereo=stereo, **self._rectified_extras(frame, stereo))
 
-    def _rectified_truth(self, frame: SensorFrame, stereo: StereoPair) -> dict[str, Any]:
+    def _rectified_extras(self, frame: SensorFrame, stereo: StereoPair) -> dict[str, Any]:
         """The simulator's true boxes of the remapped sides, moved into rectified pixels like
-        their images (a box's bent outline is bounded again)."""
+        their images (a box's bent outline is bounded again), and the raw left CameraInfo."""
         raw = frame.stereo
         plan = plan_rectification(
             raw.left_info, raw.right_info, rectified_sides=self.rectified_sides
         )
-        out: dict[str, Any] = {}
+        out: dict[str, Any] = {"raw_left_info": raw.left_info} if plan["left"] else {}
         for side, boxes, info, new in (
             ("left", frame.gt_left, raw.left_info, stereo.left_info),
             ("right", frame.gt_right, raw.right_info, stereo.right_info),

@@ -435,6 +435,54 @@ def rectify_points(points_xy: np.ndarray, info: CameraInfo, new_matrix: np.ndarr
     return np.asarray(out, dtype=np.float64).reshape(-1, 2)
 
 
+def unrectify_points(points_xy: np.ndarray, info: CameraInfo, new_matrix: np.ndarray) -> np.ndarray:
+    """Rectified pixels → where the raw image of ``info`` saw them (the inverse of
+    :func:`rectify_points`: the remap tables' own mapping). (N, 2) in, (N, 2) float64 out."""
+    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    if len(pts) == 0:
+        return np.zeros((0, 2))
+    K, D, R, _ = _matrices(info)
+    fisheye, coeffs = _distortion_for_opencv(info, D)
+    new = np.asarray(new_matrix, dtype=np.float64)[:3, :3]
+    rays = np.column_stack([pts, np.ones(len(pts))]) @ np.linalg.inv(new).T
+    rvec = cv2.Rodrigues(R.T)[0]  # rectified camera -> raw camera
+    project = cv2.fisheye.projectPoints if fisheye else cv2.projectPoints
+    out = project(rays.reshape(-1, 1, 3), rvec, np.zeros(3), K, coeffs)[0]
+    return np.asarray(out, dtype=np.float64).reshape(-1, 2)
+
+
+def _box_outline(box: tuple[float, float, float, float], samples: int) -> np.ndarray:
+    x1, y1, x2, y2 = (float(v) for v in box)
+    t = np.linspace(0.0, 1.0, max(int(samples), 2))
+    xs, ys = x1 + (x2 - x1) * t, y1 + (y2 - y1) * t
+    return np.concatenate(
+        [
+            np.column_stack([xs, np.full_like(xs, y1)]),
+            np.column_stack([xs, np.full_like(xs, y2)]),
+            np.column_stack([np.full_like(ys, x1), ys]),
+            np.column_stack([np.full_like(ys, x2), ys]),
+        ]
+    )
+
+
+def _bounds(points: np.ndarray, info: CameraInfo) -> tuple[float, float, float, float]:
+    w, h = _size(info)
+    lo = np.clip(points.min(axis=0), 0.0, [w, h])
+    hi = np.clip(points.max(axis=0), 0.0, [w, h])
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
+def unrectify_box(
+    box: tuple[float, float, float, float],
+    info: CameraInfo,
+    new_matrix: np.ndarray,
+    samples: int = 9,
+) -> tuple[float, float, float, float]:
+    """The box around a rectified-image box's outline in the raw image of ``info`` (clipped
+    to it): where to draw a detection on the recorded image."""
+    return _bounds(unrectify_points(_box_outline(box, samples), info, new_matrix), info)
+
+
 def rectify_box(
     box: tuple[float, float, float, float],
     info: CameraInfo,
@@ -444,22 +492,7 @@ def rectify_box(
     """The axis-aligned box (x1, y1, x2, y2) around a raw-image box's outline after
     rectification (distortion bends its edges, so ``samples`` points per edge are mapped),
     clipped to the rectified image."""
-    x1, y1, x2, y2 = (float(v) for v in box)
-    t = np.linspace(0.0, 1.0, max(int(samples), 2))
-    xs, ys = x1 + (x2 - x1) * t, y1 + (y2 - y1) * t
-    outline = np.concatenate(
-        [
-            np.column_stack([xs, np.full_like(xs, y1)]),
-            np.column_stack([xs, np.full_like(xs, y2)]),
-            np.column_stack([np.full_like(ys, x1), ys]),
-            np.column_stack([np.full_like(ys, x2), ys]),
-        ]
-    )
-    r = rectify_points(outline, info, new_matrix)
-    w, h = _size(info)
-    lo = np.clip(r.min(axis=0), 0.0, [w, h])
-    hi = np.clip(r.max(axis=0), 0.0, [w, h])
-    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+    return _bounds(rectify_points(_box_outline(box, samples), info, new_matrix), info)
 
 
 def plan_rectification(

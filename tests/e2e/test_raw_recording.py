@@ -258,3 +258,41 @@ def test_a_3d_lidar_gets_a_floor_gate_unless_the_user_sets_one(tmp_path: Path) -
     assert not any("3-D PointCloud2" in t for t in gated_warnings)
     assert auto == gated
     assert floor > 1.5 * auto  # a 0.0 gate marks the floor around the robot too
+
+
+@pytest.mark.slow
+def test_process_draws_annotations_on_the_raw_image(tmp_path: Path) -> None:
+    """Detections are made on the rectified pair; Foxglove overlays the annotations on the
+    recorded raw image, so their outlines are mapped back through the lens."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from stereoviz.pipeline.rectify import unrectify_box
+    from stereoviz.process import process_recording
+    from stereoviz.types import Detection
+
+    class CornerBoxes:  # an object near the top-left corner, where the lens bends most
+        def detect_pair(self, left, right):  # noqa: ANN001, ANN201
+            return (
+                [Detection(0, "box", 0.9, (60.0, 300.0, 110.0, 350.0))],
+                [Detection(0, "box", 0.9, (40.0, 300.0, 90.0, 350.0))],
+            )
+
+    out = tmp_path / "out.mcap"
+    process_recording(
+        REC, out, end_s=0.25, detector=CornerBoxes(), method="analytic", progress=False
+    )
+    with Recording(REC) as rec:
+        frame = next(iter(rec.frames()))
+    assert frame.raw_left_info is not None
+    want = unrectify_box((60.0, 300.0, 110.0, 350.0), frame.raw_left_info, frame.stereo.left_info.P)
+    with out.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        ann = next(
+            m for _, ch, _, m in reader.iter_decoded_messages() if ch.topic.endswith("annotations")
+        )
+    xs = [p.x for p in ann.points[0].points]
+    ys = [p.y for p in ann.points[0].points]
+    got = (min(xs), min(ys), max(xs), max(ys))
+    assert np.allclose(got, want, atol=1e-3)
+    assert np.abs(np.subtract(got, (60.0, 300.0, 110.0, 350.0))).max() > 3.0  # moved visibly

@@ -645,3 +645,21 @@ def test_rectify_box_bounds_the_bent_outline() -> None:
     # Clipped to the image.
     edge = rectify_box((0.0, 0.0, 30.0, 30.0), _info("left", "plumb_bob"), _P(0.0))
     assert min(edge) >= 0.0
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_unrectify_points_is_the_forward_model(model: str) -> None:
+    from stereoviz.pipeline.rectify import rectify_points, unrectify_box, unrectify_points
+
+    rect = np.array([[x, y] for x in (20.0, 160.0, 290.0) for y in (15.0, 120.0, 222.0)])
+    want = np.array([_raw_position("right", model, x, y) for x, y in rect])
+    got = unrectify_points(rect, _info("right", model), PC)
+    assert np.abs(got - want).max() < 1e-6
+    assert np.abs(rectify_points(got, _info("right", model), PC) - rect).max() < 0.01
+    # A rectified box drawn on the raw image bounds its bent outline there.
+    raw_box = unrectify_box(BOX, _info("left", model), _P(0.0))
+    corners = [(BOX[0], BOX[1]), (BOX[2], BOX[1]), (BOX[0], BOX[3]), (BOX[2], BOX[3])]
+    for x, y in corners:
+        cx, cy = _raw_position("left", model, x, y)
+        assert raw_box[0] - 1e-6 <= cx <= raw_box[2] + 1e-6
+        assert raw_box[1] - 1e-6 <= cy <= raw_box[3] + 1e-6
