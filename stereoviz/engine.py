@@ -394,10 +394,16 @@ class CostmapTimeline:
     layers the robot had after frame ``i`` (replaying from the nearest earlier snapshot).
     Changing obstacle parameters invalidates the history (:meth:`reset`); inflation parameters
     apply at query time, so changing them costs one inflation.
+
+    ``history=False`` keeps only the current layers (no perceptions, no snapshots), so memory
+    stays flat however long the recording: what a single pass (``stereoviz process``) needs;
+    :meth:`layers_at` then serves only the latest frame.
     """
 
-    def __init__(self, grid: GridSpec, params: EngineParams) -> None:
+    def __init__(self, grid: GridSpec, params: EngineParams, *, history: bool = True) -> None:
         self.params = params
+        self.history = history
+        self._count = 0
         self._grid = grid
         self._perceptions: list[Perception] = []
         self._snapshots: dict[int, tuple[np.ndarray, np.ndarray, GridSpec]] = {}
@@ -406,6 +412,7 @@ class CostmapTimeline:
     def reset(self, grid: GridSpec | None = None, params: EngineParams | None = None) -> None:
         """Forget every frame (and optionally change the grid or parameters)."""
         self._perceptions = []
+        self._count = 0
         if grid is not None:
             self._grid = grid
         if params is not None:
@@ -419,7 +426,7 @@ class CostmapTimeline:
         self._snapshots = {}
 
     def __len__(self) -> int:
-        return len(self._perceptions)
+        return self._count
 
     def _apply(self, maps: SensorCostmaps, per: Perception) -> None:
         if per.robot_pose is not None:
@@ -433,8 +440,13 @@ class CostmapTimeline:
 
     def append(self, per: Perception) -> int:
         """Add the next frame's perception; returns its index."""
+        i = self._count
+        self._count += 1
+        if not self.history:
+            self._apply(self._maps, per)
+            self._applied += 1
+            return i
         self._perceptions.append(per)
-        i = len(self._perceptions) - 1
         if self._applied == i:
             self._apply(self._maps, per)
             self._applied += 1
@@ -451,11 +463,16 @@ class CostmapTimeline:
 
     def layers_at(self, index: int, inflation: InflationParams | None = None) -> CostmapLayers:
         """Layers after frame ``index`` (0-based), inflated with ``inflation`` (default: params)."""
-        if not 0 <= index < len(self._perceptions):
+        if not 0 <= index < len(self):
             raise IndexError(f"costmap timeline: frame {index} not processed (have {len(self)})")
         infl = inflation or self.params.inflation
         if index == self._applied - 1:
             return self._maps.layers(infl)
+        if not self.history:
+            raise IndexError(
+                f"costmap timeline: frame {index} is past (kept without history: only the "
+                f"latest frame, {len(self) - 1})"
+            )
         base = max((k for k in self._snapshots if k <= index), default=None)
         maps = SensorCostmaps(
             self._grid,

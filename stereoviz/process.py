@@ -93,10 +93,13 @@ def build_processor(
     method: str = "xgboost",
     left_only: bool = False,
     detector: Any = None,
+    history: bool = True,
 ) -> tuple[FrameProcessor, CostmapTimeline]:
     """The processor and an empty costmap timeline for ``recording`` (a ``Recording``).
 
     The global costmap grid covers the robot's path (from TF) plus ``params.padding_m``.
+    ``history=False``: a timeline that keeps only the current layers (single-pass jobs: memory
+    flat in the recording's length).
     """
     from stereoviz.models.detector import Detector
     from stereoviz.models.estimator import default_estimator
@@ -141,7 +144,7 @@ def build_processor(
         )
         params = params.with_(rolling=True)
         grid = grid_for_path(path, params)
-    timeline = CostmapTimeline(grid, params)
+    timeline = CostmapTimeline(grid, params, history=history)
     return processor, timeline
 
 
@@ -331,6 +334,7 @@ def process_recording(
             method=method,
             left_only=left_only,
             detector=detector,
+            history=False,
         )
         stamps = [
             s
@@ -449,6 +453,7 @@ def export_at(
             models_dir=models_dir,
             method=method,
             detector=detector,
+            history=False,
         )
         stamps = [s for s in rec.frame_stamps() if s <= at_ns]  # type: ignore[operator]
         if not stamps:

@@ -154,3 +154,32 @@ def test_missing_tf_is_a_note_not_a_crash() -> None:
         per = proc.perceive(_frame())
     assert per.camera_pose is None and per.cylinders == []
     assert any("camera_left_optical" in n for n in per.notes)
+
+
+def test_timeline_without_history_keeps_only_the_current_layers() -> None:
+    from stereoviz.engine import Perception
+    from stereoviz.pipeline.costmap import GridSpec
+
+    params = EngineParams()
+    grid = GridSpec(0.05, 80, 80, -2.0, -2.0)
+
+    def per(i: int) -> Perception:
+        pts = np.array([[0.5 + 0.1 * i, 0.3, 0.1]], dtype=np.float32)
+        return Perception(
+            stamp_ns=i, left_detections=[], right_detections=[], estimates=[],
+            unmatched_left=[], unmatched_right=[], cylinders=[],
+            obstacle_points=np.zeros((0, 3), np.float32), obstacle_index=np.zeros(0, np.int64),
+            lidar_points=pts, lidar_origin=np.zeros(3), camera_origin=None, robot_pose=None,
+            camera_pose=None, comparison=None, notes=[], timings={},
+        )  # fmt: skip
+
+    full, flat = CostmapTimeline(grid, params), CostmapTimeline(grid, params, history=False)
+    for i in range(25):
+        assert full.append(per(i)) == flat.append(per(i)) == i
+    assert len(full) == len(flat) == 25
+    assert np.array_equal(full.layers_now().fused, flat.layers_now().fused)
+    assert np.array_equal(full.layers_at(24).lidar, flat.layers_at(24).lidar)
+    assert flat._perceptions == [] and flat._snapshots == {}
+    full.layers_at(3)  # replayed from history
+    with pytest.raises(IndexError, match="kept without history"):
+        flat.layers_at(3)
