@@ -484,36 +484,49 @@ def area_process(ctx: Context, area: Area) -> None:
         )
     )
     methods = d["methods"]
-    rows = [
-        f"{m} | {r['frames']} | {r['objects']} | {num(r['wall_s'], 2)} | {num(r['cpu_s'], 2)} | "
-        f"{num(r['pairs_per_s'])} | {num(r['ms_per_pair'])} | {num(r['network_ms'])} | "
-        f"{num(r['outside_network_ms'])}"
-        for m, r in methods.items()
-    ]
+    rows = []
+    for m, r in methods.items():
+        seq = r.get("sequential")
+        rows.append(
+            f"{m} | pipelined (default) | {r['frames']} | {r['objects']} | {num(r['wall_s'], 2)} "
+            f"| {num(r['cpu_s'], 2)} | {num(r['pairs_per_s'])} | {num(r['ms_per_pair'])} | "
+            f"{num(r['network_ms'])} | {num(r['outside_network_ms'])}"
+        )
+        if seq:
+            rows.append(
+                f"{m} | sequential (`--no-pipeline`) | {r['frames']} | {r['objects']} | "
+                f"{num(seq['wall_s'], 2)} | | {num(seq['pairs_per_s'])} | "
+                f"{num(seq['ms_per_pair'])} | {num(seq['network_ms'])} | "
+                f"{num(seq['outside_network_ms'])}"
+            )
     runs = next(iter(methods.values()))["runs"] if methods else 0
     area.tables.append(
-        f"**Whole runs** (median of {runs} after a warm-up run)\n\n"
+        f"**Whole runs** (median of {runs} each after a warm-up run; pipelined and sequential runs "
+        "take turns; `outside ms` = ms/pair minus the network's median ms per pair)\n\n"
         + table(
-            "method | pairs | estimates | wall s | CPU s | pairs/s | ms/pair | network ms | "
+            "method | mode | pairs | estimates | wall s | CPU s | pairs/s | ms/pair | network ms | "
             "outside ms",
             rows,
         )
     )
     stages = list(dict.fromkeys(k for r in methods.values() for k in r["stage_ms"]))
     rows = []
+
+    def seq_ms(r: dict[str, Any]) -> float:
+        return float(r.get("sequential", r)["ms_per_pair"])
+
     for k in stages:
         cells = [k]
         for r in methods.values():
             v = r["stage_ms"].get(k, 0.0)
-            cells += [num(v, 2), f"{100 * v / r['ms_per_pair']:.1f} %"]
+            cells += [num(v, 2), f"{100 * v / seq_ms(r):.1f} %"]
         rows.append(" | ".join(cells))
     rows.append(
-        " | ".join(
-            ["**per pair**"] + [f"**{num(r['ms_per_pair'])}** | 100 %" for r in methods.values()]
-        )
+        " | ".join(["**per pair**"] + [f"**{num(seq_ms(r))}** | 100 %" for r in methods.values()])
     )
     area.tables.append(
-        "**Where the time goes** (each stage's total over the median run / pairs, so the stages "
+        "**Where the time goes** (sequential runs: each stage's total over the median run / "
+        "pairs, so the stages "
         "add up; `setup` = TF buffer, frame-stamp pass, grid; `costmap update` = marking + ray "
         "tracing of both sources; `costmap layers` = inflation + fusion at 1 Hz; `read + decode` "
         f"= the rest: a bare `frames()` pass takes {d['read_decode_ms']:.1f} ms/pair)\n\n"
@@ -529,8 +542,8 @@ def area_process(ctx: Context, area: Area) -> None:
     top = sorted(main["stage_ms"].items(), key=lambda kv: -kv[1])[:3]
     area.notes.append(
         "Largest stages: "
-        + ", ".join(f"{k} {100 * v / main['ms_per_pair']:.0f} % ({v:.1f} ms)" for k, v in top)
-        + "; the cProfile below says which functions."
+        + ", ".join(f"{k} {100 * v / seq_ms(main):.0f} % ({v:.1f} ms)" for k, v in top)
+        + " of a sequential run; the cProfile below says which functions."
     )
     outside = main["outside_network_ms"]
     if shipped:
