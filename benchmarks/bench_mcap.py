@@ -17,6 +17,11 @@ Prints three tables (medians of ``--repeat`` passes after one warm-up pass):
   discovered first: without an index that walks the file) at half its length, with the page
   cache dropped for the file (``posix_fadvise(DONTNEED)``, cold) and warm; plus how many bytes
   each seek read. Both files live in a temporary folder and are deleted at the end.
+* **CDR decode per message type**: µs per message of mcap_ros2's decoder and of stereoviz's
+  compiled one (:mod:`stereoviz.io.cdr_decode`) on the same payloads (every message of each type
+  in the shipped recording and the generated image and cloud files; no conversion), and the
+  ratio; plus ms per frame of a bare ``Recording.frames()`` pass over the shipped recording with
+  each decoder (alternating; the ratio is the figure to compare across loaded machines).
 * **peak RSS while streaming**: a child process streams ``Recording.frames()`` (both images
   decoded, scan, odometry) over recordings 1x and 3x as long, and ``raw_messages()`` over a
   third of the large file and over all of it; VmHWM from ``/proc/self/status`` before and after.
@@ -244,6 +249,94 @@ def bench_decode(cases: list[tuple[str, Path, str]], repeat: int) -> list[dict[s
     return rows
 
 
+def _mcap_ros2_only() -> Any:
+    """A context in which the reader's compiled decoder declines (mcap_ros2's decodes)."""
+    from unittest import mock
+
+    from stereoviz.io import cdr_decode
+
+    def declined(name: str, text: Any) -> Any:
+        raise cdr_decode.UnsupportedSchema(f"{name}: benchmarking mcap_ros2")
+
+    return mock.patch.object(cdr_decode, "compile_decoder", declined)
+
+
+def bench_cdr(files: list[Path], repeat: int) -> list[dict[str, Any]]:
+    """Per message type in ``files``: µs/message for mcap_ros2's decoder and the compiled one
+    over the same payloads (bytes, as each is given them in the reader), medians."""
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+
+    from stereoviz.io.cdr_decode import compile_decoder
+
+    by_type: dict[str, tuple[Schema, list[bytes]]] = {}
+    for path in files:
+        with Recording(path) as rec:
+            for m in rec.raw_messages():
+                name, enc, text, msg_enc = rec.channel_schema(m.channel_id)
+                if enc != "ros2msg" or msg_enc != "cdr":
+                    continue
+                schema = Schema(id=len(by_type) + 1, name=name, encoding=enc, data=text)
+                entry = by_type.setdefault(name, (schema, []))
+                entry[1].append(m.data)
+    rows = []
+    for name, (schema, payloads) in by_type.items():
+        slow = DecoderFactory().decoder_for("cdr", schema)
+        fast = compile_decoder(name, schema.data)
+        assert slow is not None
+
+        def run(fn: Callable[[bytes], Any], payloads: list[bytes] = payloads) -> None:
+            for data in payloads:
+                fn(data)
+
+        t_slow = median_s(lambda slow=slow: run(slow), repeat)
+        t_fast = median_s(lambda fast=fast: run(fast), repeat)
+        n = len(payloads)
+        rows.append(
+            {
+                "type": name,
+                "messages": n,
+                "mean_bytes": sum(map(len, payloads)) / n,
+                "mcap_ros2_us": t_slow / n * 1e6,
+                "compiled_us": t_fast / n * 1e6,
+                "ratio": t_slow / t_fast,
+            }
+        )
+    rows.sort(key=lambda r: -r["mcap_ros2_us"] * r["messages"])
+    return rows
+
+
+def bench_frames_decoders(source: Path, repeat: int) -> dict[str, Any]:
+    """ms/frame of a bare ``frames()`` pass with mcap_ros2's decoder and the compiled one,
+    alternating (``repeat`` passes each, after one warm-up pair), medians."""
+
+    def one() -> tuple[float, int]:
+        with Recording(source) as rec:
+            t0, n = time.perf_counter(), 0
+            for _ in rec.frames():
+                n += 1
+            return time.perf_counter() - t0, n
+
+    times: dict[str, list[float]] = {"mcap_ros2": [], "compiled": []}
+    frames = 0
+    for i in range(repeat + 1):
+        with _mcap_ros2_only():
+            dt_slow, frames = one()
+        dt_fast, _ = one()
+        if i:  # the first pair warms imports, caches and the page cache
+            times["mcap_ros2"].append(dt_slow)
+            times["compiled"].append(dt_fast)
+    slow = statistics.median(times["mcap_ros2"]) / max(frames, 1) * 1e3
+    fast = statistics.median(times["compiled"]) / max(frames, 1) * 1e3
+    return {
+        "file": source.name,
+        "frames": frames,
+        "mcap_ros2_ms_per_frame": slow,
+        "compiled_ms_per_frame": fast,
+        "ratio": slow / fast,
+    }
+
+
 def drop_page_cache(path: Path) -> bool:
     """Ask the kernel to forget this file's cached pages (clean pages only; just this file)."""
     if not hasattr(os, "posix_fadvise"):
@@ -412,6 +505,21 @@ def print_decode(rows: list[dict[str, Any]]) -> None:
         )
 
 
+def print_cdr(rows: list[dict[str, Any]], frames: dict[str, Any]) -> None:
+    print("\nCDR decode per message type: mcap_ros2 vs compiled (µs/message; medians)")
+    print(f"{'type':<36} {'msgs':>6} {'bytes':>8} {'mcap_ros2':>10} {'compiled':>9} {'ratio':>7}")
+    for r in rows:
+        print(
+            f"{r['type']:<36} {r['messages']:>6} {r['mean_bytes']:>8.0f} "
+            f"{r['mcap_ros2_us']:>10.1f} {r['compiled_us']:>9.1f} {r['ratio']:>6.1f}x"
+        )
+    print(
+        f"  frames() over {frames['file']} ({frames['frames']} frames): mcap_ros2 "
+        f"{frames['mcap_ros2_ms_per_frame']:.2f} ms/frame, compiled "
+        f"{frames['compiled_ms_per_frame']:.2f} ms/frame ({frames['ratio']:.2f}x)"
+    )
+
+
 def print_seek(rows: list[dict[str, Any]]) -> None:
     print("\nSeek to the middle: open + first item at half the recording (fresh reader each run)")
     print(
@@ -490,6 +598,9 @@ def run(
         ]
         decode = bench_decode(cases, repeat)
         print_decode(decode)
+        cdr = bench_cdr([source, images, clouds], repeat)
+        cdr_frames = bench_frames_decoders(source, repeat)
+        print_cdr(cdr, cdr_frames)
         seek = bench_seek({"indexed": big.path, "unindexed": flat_file.path}, repeat)
         print_seek(seek)
         rss = bench_rss(short.path, long.path, big.path)
@@ -506,6 +617,8 @@ def run(
                 for g in gen
             ],
             "decode": decode,
+            "cdr": cdr,
+            "cdr_frames": cdr_frames,
             "seek": seek,
             "rss": rss,
             "rss_flat": [flat(a, b) for a, b in zip(rss[::2], rss[1::2], strict=False)],

@@ -39,7 +39,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, ChunkIndex, Footer, Schema
 
 from stereoviz.errors import RecordingError, RecordingWarning
-from stereoviz.io import ros_decode
+from stereoviz.io import cdr_decode, ros_decode
 from stereoviz.io.discovery import TopicMap, discover_topics
 from stereoviz.io.frames import (
     DEFAULT_LIDAR_MAX_DT_NS,
@@ -281,7 +281,7 @@ class Recording:
         self._notes: set[str] = set()
         self._decode_failures: dict[str, int] = {}
         self._failed_texts: set[str] = set()
-        self._decoders: dict[int, Callable[[bytes], Any] | None] = {}
+        self._decoders: dict[int, Callable[[bytes | memoryview], Any] | None] = {}
         self._decoder_factory: Any = None
         self._catalog: _Catalog | None = None
         self._topics: list[TopicInfo] | None = None
@@ -889,32 +889,45 @@ class Recording:
                 out[ch.topic] = why
         return dict(sorted(out.items()))
 
-    def _decoder(self, cid: int) -> Callable[[bytes], Any] | None:
+    def _decoder(self, cid: int) -> Callable[[bytes | memoryview], Any] | None:
         """The CDR decoder of a channel, or None (skipped, with one note per channel)."""
         if cid in self._decoders:
             return self._decoders[cid]
         ch = self._channels[cid]
         schema = self._schemas.get(ch.schema_id)
-        decoder = None
+        decoder: Callable[[bytes | memoryview], Any] | None = None
         foreign = self._foreign(ch)
         if foreign is not None or schema is None:
             self._note(f"skipping {ch.topic}: {foreign}")
         elif not ros_decode.is_supported(schema.name):
             self._note(f"skipping {ch.topic}: stereoviz does not use {schema.name}")
         else:
-            if self._decoder_factory is None:
-                from mcap_ros2.decoder import DecoderFactory
-
-                self._decoder_factory = DecoderFactory()
             try:
-                # The vendored ros2msg parser also prints its complaint to stderr; the warning
-                # below says it once, in our words.
-                with contextlib.redirect_stderr(io.StringIO()):
-                    decoder = self._decoder_factory.decoder_for(ch.message_encoding, schema)
-            except Exception as exc:  # the ros2msg parser raises assorted types
-                self._note(f"skipping {ch.topic}: its {schema.name} schema does not parse ({exc})")
+                # Compiled from the channel's own schema text (decodes a memoryview as it is).
+                decoder = cdr_decode.compile_decoder(schema.name, schema.data)
+            except Exception:  # declined (wstring, does not parse …): mcap_ros2 decides
+                decoder = self._mcap_ros2_decoder(ch, schema)
         self._decoders[cid] = decoder
         return decoder
+
+    def _mcap_ros2_decoder(
+        self, ch: Channel, schema: Schema
+    ) -> Callable[[bytes | memoryview], Any] | None:
+        """mcap_ros2's decoder of a channel (fallback of :mod:`~stereoviz.io.cdr_decode`),
+        taking any buffer, or None with a note."""
+        if self._decoder_factory is None:
+            from mcap_ros2.decoder import DecoderFactory
+
+            self._decoder_factory = DecoderFactory()
+        try:
+            # The vendored ros2msg parser also prints its complaint to stderr; the warning
+            # below says it once, in our words.
+            with contextlib.redirect_stderr(io.StringIO()):
+                slow = self._decoder_factory.decoder_for(ch.message_encoding, schema)
+        except Exception as exc:  # the ros2msg parser raises assorted types
+            self._note(f"skipping {ch.topic}: its {schema.name} schema does not parse ({exc})")
+            return None
+        return None if slow is None else lambda data: slow(bytes(data))
 
     def _fail(self, topic: str, text: str) -> None:
         if text in self._failed_texts:
@@ -949,7 +962,7 @@ class Recording:
             ch = self._channels[rec.channel_id]
             assert decoder is not None
             try:
-                msg = decoder(bytes(rec.data))
+                msg = decoder(rec.data)
             except Exception as exc:  # CDR underflow, bad UTF-8 …: the message is damaged
                 reason = f"{type(exc).__name__}: {exc}"
                 self._fail(

@@ -359,7 +359,8 @@ def test_a_cloud_with_nan_points_keeps_the_finite_ones(tmp_path: Path) -> None:
         return {**m, "data": xyz.tobytes()}
 
     run = Run(Y.build(tmp_path / "pcnan.mcap", pointcloud=True, lidar=nan))
-    assert run.warnings == []
+    # Only the 3-D LiDAR floor-gate note; nothing about the NaN points.
+    assert [w for w in run.warnings if "is a 3-D PointCloud2" not in w] == []
     assert int(np.isnan(run.frames[0].lidar.xyz[:, 0]).sum()) == 11
     assert run.summary.frames == 6
 
