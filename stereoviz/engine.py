@@ -461,6 +461,12 @@ class CostmapTimeline:
     def layers_now(self, inflation: InflationParams | None = None) -> CostmapLayers:
         return self._maps.layers(inflation or self.params.inflation)
 
+    def obstacles_now(self) -> tuple[np.ndarray, np.ndarray, GridSpec]:
+        """The un-inflated LiDAR and stereo obstacle layers after the latest frame ((H, W)
+        uint8 copies) and their grid: what any inflation of this step needs, without
+        inflating now (keeping these per step is a history without ``history=True``)."""
+        return self._maps.lidar.costs.copy(), self._maps.stereo.costs.copy(), self._maps.grid
+
     def layers_at(self, index: int, inflation: InflationParams | None = None) -> CostmapLayers:
         """Layers after frame ``index`` (0-based), inflated with ``inflation`` (default: params)."""
         if not 0 <= index < len(self):

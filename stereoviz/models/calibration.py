@@ -55,7 +55,13 @@ import numpy as np
 from stereoviz.errors import ConfigError, RecordingError
 from stereoviz.models.estimator import DEPTH_MODEL_FILE, SIZE_MODEL_FILE
 from stereoviz.models.ground_truth import ground_truth_frames, is_truncated
-from stereoviz.models.regressor import DEFAULT_ROUNDS, CrossValidation, DepthModel, SizeModel
+from stereoviz.models.regressor import (
+    DEFAULT_ROUNDS,
+    CrossValidation,
+    DepthModel,
+    SizeModel,
+    save_models,
+)
 from stereoviz.pipeline.stereo import StereoRig, corner_disparities
 from stereoviz.types import CameraInfo
 
@@ -488,14 +494,21 @@ class CalibrationResult:
     per_class: dict[str, int]
 
     def save(self, model_dir: str | Path) -> list[Path]:
-        """Write ``depth_model.json`` (and ``size_model.json``) into ``model_dir``."""
+        """Write ``depth_model.json`` (and ``size_model.json``) into ``model_dir`` as one
+        pair: both go to temporary files first and are renamed into place only when both are
+        written, so an error leaves the folder's existing models byte-identical, never a new
+        depth model beside the old size model. Without a fitted size model (no true sizes in
+        the data) an existing ``size_model.json`` is left as it is: it depends on the rig only,
+        which :func:`~stereoviz.models.estimator.load_models` checks."""
         folder = Path(model_dir)
         if folder.exists() and not folder.is_dir():
             raise ConfigError(f"{folder}: expected a folder for the models, found a file")
-        out = [self.depth_model.save(folder / DEPTH_MODEL_FILE)]
+        items: list[tuple[DepthModel | SizeModel, Path]] = [
+            (self.depth_model, folder / DEPTH_MODEL_FILE)
+        ]
         if self.size_model is not None:
-            out.append(self.size_model.save(folder / SIZE_MODEL_FILE))
-        return out
+            items.append((self.size_model, folder / SIZE_MODEL_FILE))
+        return save_models(items)
 
     def format(self) -> str:
         """What ``stereoviz calibrate`` prints: the data used and both CV tables."""

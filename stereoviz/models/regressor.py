@@ -24,15 +24,20 @@ other bins within 3 mm of each other.
 
 Models are saved in XGBoost's own JSON format; our metadata (kind, feature definition,
 degree, target, the rig fitted for, date, sample count, last cross-validation) is a JSON string
-in the Booster attribute ``stereoviz``. Inference is one ``inplace_predict`` call per frame on
-one thread.
+in the Booster attribute ``stereoviz``. Saving is atomic (a temporary file beside the target,
+renamed into place); :func:`save_models` writes a depth + size pair so that both land or neither
+does. Inference is one ``inplace_predict`` call per frame on one thread.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
+import shutil
+import tempfile
 import warnings
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
@@ -48,6 +53,7 @@ __all__ = [
     "DepthModel",
     "ModelWarning",
     "SizeModel",
+    "save_models",
 ]
 
 FORMAT_VERSION = 1
@@ -240,18 +246,18 @@ class _BoostedModel:
         return self.last_cv
 
     def save(self, path: str | Path) -> Path:
-        """Write the model as XGBoost JSON (``.json``) with our metadata attribute."""
-        path = Path(path)
-        if path.suffix != ".json":
-            raise ConfigError(f"{path}: expected a .json model file name (XGBoost JSON format)")
+        """Write the model as XGBoost JSON (``.json``) with our metadata attribute, atomically:
+        a failure or a crash leaves either the old file or the new one (see :func:`save_models`)."""
+        return save_models([(self, path)])[0]
+
+    def _write(self, path: Path) -> None:
+        """Serialise to ``path`` (XGBoost picks JSON by the ``.json`` suffix)."""
         booster = self._require()
         meta = dict(self.metadata)
         if self.last_cv is not None:
             meta["cross_validation"] = self.last_cv.to_dict()
         booster.set_attr(**{ATTR: json.dumps(meta)})
-        path.parent.mkdir(parents=True, exist_ok=True)
         booster.save_model(str(path))
-        return path
 
     @classmethod
     def load(
@@ -467,6 +473,119 @@ class SizeModel(_BoostedModel):
         cols = [_column(a) for a in (depth_m, width_px, height_px, width_m, height_m)]
         _same_length(self.kind, **dict(zip(("depth", "w_px", "h_px", "w", "h"), cols, strict=True)))
         return self._cross_validate(tuple(cols[:3]), np.stack(cols[3:], axis=1), k, seed)
+
+
+# --------------------------------------------------------------------------------------------
+# Saving several models together
+# --------------------------------------------------------------------------------------------
+
+
+def _temp_beside(target: Path, tag: str) -> Path:
+    """An empty, hidden, uniquely named file in ``target``'s folder (same file system, so
+    ``os.replace`` onto ``target`` is atomic), ending in ``.json`` as XGBoost needs."""
+    fd, name = tempfile.mkstemp(
+        dir=target.parent, prefix=f".{target.name}.", suffix=f".{tag}{target.suffix}"
+    )
+    os.close(fd)
+    return Path(name)
+
+
+def _fsync_file(path: Path) -> None:
+    with open(path, "rb+") as f:
+        os.fsync(f.fileno())
+
+
+def _fsync_dir(folder: Path) -> None:
+    # Makes the renames themselves durable; not every platform lets a folder be opened.
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _keep_old(target: Path) -> Path | None:
+    """A copy of an existing ``target`` beside it, to put back if a later rename fails: a hard
+    link (no bytes copied, ``target`` stays in place), else a byte copy."""
+    if not target.exists():
+        return None
+    backup = _temp_beside(target, "old")
+    try:
+        backup.unlink()
+        try:
+            os.link(target, backup)
+        except OSError:  # file systems without hard links
+            shutil.copy2(target, backup)
+    except BaseException:
+        backup.unlink(missing_ok=True)
+        raise
+    return backup
+
+
+def save_models(items: Sequence[tuple[_BoostedModel, str | Path]]) -> list[Path]:
+    """Write each ``(model, path)`` so that the set lands together, e.g. a depth model and the
+    size model fitted with it.
+
+    Every model is first written to a hidden temporary file beside its target and flushed to
+    disk; only when all are written are they renamed into place (``os.replace``, atomic per
+    file). Any error — a failed write, a full disk, a failed rename, an interrupt — removes the
+    temporary files and puts back every target already replaced, so existing files are left
+    byte-identical. (A power cut between two renames can still leave one new and one old file:
+    POSIX has no multi-file rename.) Returns the target paths, in order.
+    """
+    targets: list[Path] = []
+    for model, p in items:
+        path = Path(p)
+        if path.suffix != ".json":
+            raise ConfigError(f"{path}: expected a .json model file name (XGBoost JSON format)")
+        if path.exists() and path.is_dir():
+            raise ConfigError(f"{path}: expected a model file name, found a folder")
+        model._require()
+        targets.append(path)
+    if len(set(t.resolve() for t in targets)) != len(targets):
+        raise ConfigError(f"{', '.join(map(str, targets))}: expected one file name per model")
+    temps: list[Path] = []
+    backups: list[tuple[Path, Path | None]] = []  # (target, its old bytes) once replaced
+    try:
+        for (model, _), target in zip(items, targets, strict=True):
+            target.parent.mkdir(parents=True, exist_ok=True)
+            tmp = _temp_beside(target, "tmp")
+            temps.append(tmp)
+            model._write(tmp)
+            _fsync_file(tmp)
+        for tmp, target in zip(temps, targets, strict=True):
+            old = _keep_old(target)
+            try:
+                os.replace(tmp, target)
+            except BaseException:
+                if old is not None:
+                    old.unlink(missing_ok=True)
+                raise
+            backups.append((target, old))
+    except BaseException:
+        # Best effort: one failed restore must not stop the others or hide the first error.
+        for target, old in reversed(backups):
+            try:
+                if old is not None:
+                    os.replace(old, target)
+                else:
+                    target.unlink(missing_ok=True)
+            except OSError:
+                pass
+        for tmp in temps:
+            tmp.unlink(missing_ok=True)
+        raise
+    for _, old in backups:
+        if old is not None:
+            old.unlink(missing_ok=True)
+    for folder in {t.parent for t in targets}:
+        _fsync_dir(folder)
+    return targets
 
 
 def _same_length(kind: str, **arrays: np.ndarray) -> None:

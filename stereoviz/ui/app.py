@@ -4,8 +4,9 @@
 builds the scene and the panel, opens a recording picked from its directory, starts the
 background processing and runs the playback clock. Every browser tab sees the same session
 (timeline, layers, parameters): a shared timeline is the documented behaviour, and all state
-changes go through one lock so tabs acting at once cannot corrupt it. Downloads go only to the
-tab that clicked; each tab keeps its own camera.
+changes go through one lock so tabs acting at once cannot corrupt it, and once a tab's timeline
+moves pause the slider's value is sent to every tab again (:func:`resend_value`), so no tab is
+left on another time. Downloads go only to the tab that clicked; each tab keeps its own camera.
 """
 
 from __future__ import annotations
@@ -45,6 +46,11 @@ from stereoviz.ui.source import PipelineFactory, RecordingSource
 TICK_S = 1.0 / 30.0
 PROGRESS_EVERY_S = 0.25
 PARAMS_SETTLE_S = 0.4
+# A tab's timeline moves are sent back to every tab once they pause this long (see resend_value).
+TIMELINE_RESYNC_S = 0.3
+# While processing runs, the recording-wide totals and the plot (a pass over every processed
+# frame: ~0.2 s at 18,000 frames) are redone at most this fraction of the time, under the lock.
+SUMMARY_DUTY = 0.1
 
 
 def default_recordings_dir() -> Path:
@@ -60,6 +66,22 @@ def _disable_share_tunnel(server: Any) -> None:
 
     with contextlib.suppress(AssertionError, AttributeError, KeyError):
         server._websock_server.unregister_handler(_messages.ShareUrlRequest)
+
+
+def resend_value(handle: Any) -> None:
+    """Send a widget's current value to every tab, the one that set it included.
+
+    viser relays a tab's change to the other tabs only, taking the sender to hold it already.
+    With several tabs scrubbing, the sender's own value can be overwritten by another tab's
+    older change still on its way, after which nothing corrects it: that tab's slider and
+    number box then sit on a time the session (and its time label) left. An unconditional
+    value message after the moves pause puts every tab back on the session's value."""
+    from viser import _messages
+
+    impl = handle._impl
+    impl.gui_api._websock_interface.queue_message(
+        _messages.GuiUpdateMessage(impl.uuid, {"value": impl.value})
+    )
 
 
 def _open_with_reader(path: Path, layout: Layout) -> Any:
@@ -105,11 +127,15 @@ class ViewerApp:
         self._current = -1
         # What is on screen: (processed, costmap generation, worker running).
         self._shown: tuple[bool, int, bool] = (False, -1, False)
-        self.programmatic = False  # True while the server moves widgets itself
+        # The thread moving widgets itself (see moving_widgets), None when none is.
+        self._moving_thread: int | None = None
         self.params_dirty_at: float | None = None
+        self.timeline_moved_at: float | None = None  # a tab's last slider move (perf_counter)
         self._last_progress = 0.0
         self._last_done: Any = None
         self._totals: tuple[tuple[int, int], Any] = ((-1, -1), (None, None))
+        self._totals_due = 0.0  # perf_counter time before which totals are not redone
+        self._plot_due = 0.0  # likewise for the plot
         self.source: RecordingSource | None = None
         self.recording_name = ""
         self.processing_available = False
@@ -211,12 +237,15 @@ class ViewerApp:
             self._start_processing()
 
     def show(self, index: int) -> None:
-        """Draw step ``index`` (scene and panel) as one atomic update."""
+        """Draw step ``index`` (scene and panel) as one atomic update. The timeline follows:
+        when ``index`` is not the slider's frame, the slider and the playback clock move to
+        it, so the slider, its number box and the time label never disagree."""
         with self._lock:
             src = self.source
             if src is None or src.n_frames == 0:
                 return
             index = min(max(int(index), 0), src.n_frames - 1)
+            follow = src.index_at(self._play_t) != index
             generation = src.costmap_generation
             view = src.view(index)
             layout = self.layout
@@ -243,6 +272,9 @@ class ViewerApp:
                     if src.progress.running
                     else "raw",
                 )
+                if follow:  # in the same update as the frame it names
+                    self._play_t = src.time_of(index)
+                    self._set_slider(self._play_t)
                 self.panel.detections.content = detections_markdown(view.estimates)
                 self.panel.comparison.content = comparison_html(
                     cmp.frame_counts(view),
@@ -397,14 +429,25 @@ class ViewerApp:
 
     # -- helpers for the controls -------------------------------------------------------------
 
+    @property
+    def programmatic(self) -> bool:
+        """True on the thread that is moving widgets itself (inside :meth:`moving_widgets`).
+        viser calls a widget's callbacks synchronously on the thread that assigns its value,
+        and a browser's changes on its thread pool: only the former are to be ignored. A
+        flag shared by all threads would also drop a tab's slider move that lands while
+        another thread moves the slider, leaving the slider on the tab's time and the frame
+        on the other (the slider/label disagreement)."""
+        return self._moving_thread == threading.get_ident()
+
     @contextlib.contextmanager
     def moving_widgets(self):  # noqa: ANN201 - a context manager
         """While the server sets widget values itself, their callbacks must not act."""
-        prev, self.programmatic = self.programmatic, True
-        try:
-            yield
-        finally:
-            self.programmatic = prev
+        with self._lock:  # one mover at a time; the lock is re-entrant
+            prev, self._moving_thread = self._moving_thread, threading.get_ident()
+            try:
+                yield
+            finally:
+                self._moving_thread = prev
 
     def redraw(self) -> None:
         if self._current >= 0:
@@ -456,9 +499,14 @@ class ViewerApp:
 
     def _recording_totals(self, src: RecordingSource) -> tuple[Any, Any]:
         key = (src.progress.generation, src.progress.done)
-        if key != self._totals[0]:
+        old = self._totals[0]
+        if key != old and (
+            key[0] != old[0] or not src.progress.running or time.perf_counter() >= self._totals_due
+        ):
+            t0 = time.perf_counter()
             pers = src.perceptions()
             self._totals = (key, (cmp.recording_counts(pers), cmp.ground_truth_summary(pers)))
+            self._totals_due = _next_due(t0)
         return self._totals[1]
 
     def _update_images(self, view: Any) -> None:
@@ -493,7 +541,10 @@ class ViewerApp:
         self.panel.progress_text.content = format_progress(
             p.done, p.total, p.seconds, p.error, self.processing_available
         )
-        self.update_plot()
+        if force or not p.running or time.perf_counter() >= self._plot_due:
+            t0 = time.perf_counter()
+            self.update_plot()
+            self._plot_due = _next_due(t0)
 
     def _run_clock(self) -> None:
         last = time.perf_counter()
@@ -532,6 +583,9 @@ class ViewerApp:
                 or (not processed and running and not src.progress.running)
             ):
                 self.show(self._current)  # results, new costmaps or a stopped worker
+        if self.timeline_moved_at is not None and now - self.timeline_moved_at > TIMELINE_RESYNC_S:
+            self.timeline_moved_at = None
+            resend_value(self.panel.time)
         if self.params_dirty_at is not None and now - self.params_dirty_at > PARAMS_SETTLE_S:
             self.params_dirty_at = None
             from stereoviz.ui.controls import apply_param_widgets
@@ -540,6 +594,14 @@ class ViewerApp:
         if now - self._last_progress > PROGRESS_EVERY_S:
             self._last_progress = now
             self._update_progress()
+
+
+def _next_due(started: float) -> float:
+    """When a pass that started at ``started`` (perf_counter) and ends now may run again, to
+    take at most :data:`SUMMARY_DUTY` of the time: a long recording's passes space out, so
+    stepping and seeking while it processes do not wait behind them."""
+    now = time.perf_counter()
+    return now + (now - started) * (1.0 / SUMMARY_DUTY - 1.0)
 
 
 def camera_config(camera: Any) -> CameraConfig:

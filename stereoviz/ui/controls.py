@@ -72,7 +72,12 @@ def wire_panel(app: ViewerApp) -> None:
 
         return run
 
-    p.time.on_update(guarded(lambda e: app.seek_time(float(p.time.value))))
+    def move_timeline(event: Any) -> None:
+        if getattr(event, "client", None) is not None:  # a tab's move: resent once they pause
+            app.timeline_moved_at = time.perf_counter()
+        app.seek_time(float(p.time.value))
+
+    p.time.on_update(guarded(move_timeline))
 
     def transport(event: Any) -> None:
         clicked = str(event.target.value)

@@ -52,6 +52,8 @@ def default_pipeline_factory(layout: Layout) -> Any:
     params = engine_params(layout)
 
     def build(rec: Any) -> tuple[Any, Any]:
-        return build_processor(rec, params=params)
+        # No timeline history: the viewer keeps each step's obstacle layers itself (compressed),
+        # so a long recording does not also keep every perception and a raw snapshot per 10.
+        return build_processor(rec, params=params, history=False)
 
     return build

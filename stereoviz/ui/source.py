@@ -7,10 +7,19 @@ with the engine's perception (detections, estimates, cylinders, comparison) and 
 Each frame is perceived once (the detector is the expensive part) and the perception is kept.
 Costmaps are state that builds up over time (mark and clear), so the costmap at step *i* is what
 the robot had at that instant: the worker folds perceptions into the engine's
-:class:`~stereoviz.engine.CostmapTimeline` in frame order and keeps every step's inflated layers
-as a compressed snapshot (:class:`CostmapSnapshots`), so scrubbing back is a lookup, not a
+:class:`~stereoviz.engine.CostmapTimeline` in frame order and keeps every step's un-inflated
+obstacle layers as a compressed snapshot (:class:`CostmapSnapshots`, ~2 kB a step), and its
+inflated layers in a bounded cache, so scrubbing back is a lookup or one inflation, never a
 replay. Changing the inflation only re-inflates (per step, on demand); changing the obstacle
 height band re-folds the kept perceptions into a new timeline, without detecting again.
+
+Memory on long recordings: what is kept for every step is small — the perception without its
+sampled cylinder surfaces (regenerated from the cylinders when a step is shown, when the
+processor says how it samples them: ``processor.params.cylinder_spacing``) and the obstacle
+snapshot, ~12 kB a step with a 720-ray scan. Everything bigger (decoded frames, annotated
+images, inflated layers, LiDAR points of visited steps) is an LRU cache bounded by count. The
+viewer's pipeline uses a timeline without history (``history=False``): the snapshots here are
+the history.
 
 Threads: the worker owns its own reader; raw random access goes through a second reader behind
 a lock; the timeline and every cache are guarded by one lock. Nothing here imports viser.
@@ -24,7 +33,7 @@ import traceback
 import zlib
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -41,29 +50,48 @@ class CostmapSnapshots:
     """Per-step costmap layers, zlib-compressed: ``put(i, {"fused": (H, W) uint8, ...}, grid)``.
 
     Typical costmaps are mostly free space, so a snapshot is 10-50x smaller than the raw layers.
+    ``max_items``: keep at most this many steps, the least recently used dropped first (None:
+    all). ``raw_bytes`` / ``stored_bytes``: uncompressed / compressed size of what is held.
     """
 
-    def __init__(self) -> None:
-        self._data: dict[int, tuple[dict[str, tuple[tuple[int, int], bytes]], Any]] = {}
+    def __init__(self, max_items: int | None = None) -> None:
+        self._data: OrderedDict[int, tuple[dict[str, tuple[tuple[int, int], bytes]], Any]] = (
+            OrderedDict()
+        )
         self._lock = threading.Lock()
+        self.max_items = max_items
         self.raw_bytes = 0
         self.stored_bytes = 0
+
+    @staticmethod
+    def _sizes(packed: Mapping[str, tuple[tuple[int, int], bytes]]) -> tuple[int, int]:
+        raw = sum(shape[0] * shape[1] for shape, _ in packed.values())
+        return raw, sum(len(blob) for _, blob in packed.values())
 
     def put(self, index: int, layers: Mapping[str, np.ndarray], grid: Any = None) -> None:
         packed = {}
         for name, costs in layers.items():
             g = np.ascontiguousarray(costs, dtype=np.uint8)
-            blob = zlib.compress(g.tobytes(), 1)
-            packed[name] = ((int(g.shape[0]), int(g.shape[1])), blob)
-            self.raw_bytes += g.nbytes
-            self.stored_bytes += len(blob)
+            packed[name] = ((int(g.shape[0]), int(g.shape[1])), zlib.compress(g.tobytes(), 1))
+        raw, stored = self._sizes(packed)
         with self._lock:
+            old = self._data.pop(index, None)
+            if old is not None:
+                r, b = self._sizes(old[0])
+                self.raw_bytes, self.stored_bytes = self.raw_bytes - r, self.stored_bytes - b
             self._data[index] = (packed, grid)
+            self.raw_bytes, self.stored_bytes = self.raw_bytes + raw, self.stored_bytes + stored
+            while self.max_items is not None and len(self._data) > self.max_items:
+                _, (gone, _) = self._data.popitem(last=False)
+                r, b = self._sizes(gone)
+                self.raw_bytes, self.stored_bytes = self.raw_bytes - r, self.stored_bytes - b
 
     def get(self, index: int) -> tuple[dict[str, np.ndarray], Any]:
         """(layer name → (H, W) uint8, grid) of step ``index``; ({}, None) when not stored."""
         with self._lock:
             entry = self._data.get(index)
+            if entry is not None:
+                self._data.move_to_end(index)
         if entry is None:
             return {}, None
         packed, grid = entry
@@ -76,6 +104,10 @@ class CostmapSnapshots:
     def __contains__(self, index: int) -> bool:
         with self._lock:
             return index in self._data
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._data)
 
     def clear(self) -> None:
         with self._lock:
@@ -113,7 +145,11 @@ class RecordingSource:
     manager with the ``Recording`` interface); ``pipeline`` builds the engine for it (None:
     raw data only). ``inflation``: the ``InflationParams`` the costmaps are shown with.
     ``raw_cache_size``: decoded frames kept (LRU); ``panel_cache_size``: processed steps whose
-    annotated images are kept (LRU, ~60 kB each), so seeking to them reads nothing."""
+    annotated images are kept (LRU, ~60 kB each), so seeking to them reads nothing;
+    ``lidar_cache_size``: steps whose LiDAR points (fixed frame) are kept for the history layer
+    and for seeks without reading (LRU, ~9 kB each for 720 rays); ``costmap_cache_size``:
+    steps whose inflated layers are kept (LRU, ~15 kB each; others are re-inflated from their
+    obstacle snapshot when shown)."""
 
     def __init__(
         self,
@@ -124,6 +160,8 @@ class RecordingSource:
         inflation: Any = None,
         raw_cache_size: int = 32,
         panel_cache_size: int = 3000,
+        lidar_cache_size: int = 3000,
+        costmap_cache_size: int = 3000,
     ) -> None:
         self.path = Path(path)
         self._open = open_recording
@@ -158,12 +196,19 @@ class RecordingSource:
         self._panel_cache_size = panel_cache_size
         self._class_colors: dict[str, str] = {}
         self._left_info: Any = None
-        self._lidar: dict[int, np.ndarray] = {}
+        self._lidar: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._lidar_cache_size = lidar_cache_size
+        # Sample spacing (m) of the processor's cylinder surfaces: kept perceptions drop their
+        # points and view() samples them again (None: the points are kept as they came).
+        self._spacing: float | None = None
+        self._spacing_checked = False
         self._timeline: Any = None
         self._grid: Any = None
         self._positions: dict[int, int] = {}  # frame index → position in the timeline
-        self.snapshots = CostmapSnapshots()  # inflated layers shown, current inflation
-        self._obstacles = CostmapSnapshots()  # un-inflated obstacle layers, any inflation
+        # Inflated layers shown, current inflation (a cache); un-inflated obstacle layers of
+        # every processed step (the history: any inflation is one inflate() away).
+        self.snapshots = CostmapSnapshots(max_items=costmap_cache_size)
+        self._obstacles = CostmapSnapshots()
         self.costmap_generation = 0  # bumped whenever the costmaps of the steps change
         self.progress = Progress(total=len(self.stamps))
         self._worker: ProcessingWorker | None = None
@@ -295,14 +340,15 @@ class RecordingSource:
         v = from_raw(index, frame, self.tf)
         with self._lock:
             per = self._perceptions.get(index)
-            self._lidar.setdefault(index, v.lidar_points)
+            if index not in self._lidar:
+                self._keep_lidar(index, v.lidar_points)
         if per is None:
             return v
         panels = self._panel_images(frame, per)  # cached again for the next visit
         with self._lock:
             self._keep_panels(index, panels)
         layers, grid = self.costmaps(index)
-        return with_result(v, per, layers, grid)
+        return with_result(v, self._full(per), layers, grid)
 
     def _cached_view(self, index: int) -> ViewFrame | None:
         with self._lock:
@@ -311,6 +357,8 @@ class RecordingSource:
             if panels is not None:
                 self._panels.move_to_end(index)
             lidar = self._lidar.get(index)
+            if lidar is not None:
+                self._lidar.move_to_end(index)
             info = self._left_info
         if per is None or panels is None or lidar is None:
             return None
@@ -337,13 +385,39 @@ class RecordingSource:
             right_panel=right,
         )
         layers, grid = self.costmaps(index)
-        return with_result(v, per, layers, grid)
+        return with_result(v, self._full(per), layers, grid)
 
     def _keep_panels(self, index: int, panels: tuple[bytes, bytes]) -> None:
         self._panels[index] = panels
         self._panels.move_to_end(index)
         while len(self._panels) > self._panel_cache_size:
             self._panels.popitem(last=False)
+
+    def _keep_lidar(self, index: int, points: np.ndarray) -> None:
+        self._lidar[index] = points
+        self._lidar.move_to_end(index)
+        while len(self._lidar) > self._lidar_cache_size:
+            self._lidar.popitem(last=False)
+
+    def _slim(self, per: Any) -> Any:
+        """``per`` as kept: without its sampled cylinder surfaces when they can be sampled
+        again (they are most of a perception's bytes: ~130 kB for a few objects)."""
+        if self._spacing is None or not len(per.obstacle_points):
+            return per
+        return replace(
+            per,
+            obstacle_points=np.zeros((0, 3), np.float32),
+            obstacle_index=np.zeros(0, np.int32),
+        )
+
+    def _full(self, per: Any) -> Any:
+        """A kept perception with its cylinder surfaces sampled again (as the processor did)."""
+        if self._spacing is None or not per.cylinders or len(per.obstacle_points):
+            return per
+        from stereoviz.pipeline.cylinders import sample_cylinders
+
+        pts, idx = sample_cylinders(per.cylinders, self._spacing)
+        return replace(per, obstacle_points=pts, obstacle_index=idx)
 
     def set_class_colors(self, colors: Mapping[str, str]) -> None:
         """Class colours of the annotated images; a change drops the cached images (processed
@@ -372,11 +446,13 @@ class RecordingSource:
         return out[0], out[1]
 
     def perception(self, index: int) -> Any | None:
+        """The kept perception of step ``index`` (None before it is processed); its
+        ``obstacle_points`` may be empty: :meth:`view` gives them."""
         with self._lock:
             return self._perceptions.get(index)
 
     def perceptions(self) -> dict[int, Any]:
-        """A copy of index → perception for every processed step."""
+        """A copy of index → kept perception for every processed step (see :meth:`perception`)."""
         with self._lock:
             return dict(self._perceptions)
 
@@ -393,7 +469,9 @@ class RecordingSource:
                 return {}, None
             generation = self.costmap_generation
             inflation = self._inflation or self._timeline.params.inflation
-            if not obstacles:  # replay from the timeline's nearest snapshot
+            if not obstacles:  # replay from the timeline's nearest snapshot (with history)
+                if not getattr(self._timeline, "history", True) and pos != len(self._timeline) - 1:
+                    return {}, None
                 result = self._timeline.layers_at(pos, inflation)
         if obstacles:  # re-inflate the step's obstacle layers: no replay
             from stereoviz.pipeline.costmap import build_layers
@@ -483,9 +561,17 @@ class RecordingSource:
             self._refold_seq += 1
             seq = self._refold_seq
 
+        def fold(tl: Any, obstacles: CostmapSnapshots, i: int, per: Any) -> int:
+            pos = tl.append(self._full(per))
+            lidar, stereo, g = tl.obstacles_now()
+            obstacles.put(i, {"lidar_obstacles": lidar, "stereo_obstacles": stereo}, g)
+            return pos
+
         def refold() -> None:
-            tl = CostmapTimeline(grid, params)
-            pos = {i: tl.append(per) for i, per in items}
+            # No history in the timeline: the obstacle snapshot of every step is the history.
+            tl = CostmapTimeline(grid, params, history=False)
+            obstacles = CostmapSnapshots()
+            pos = {i: fold(tl, obstacles, i, per) for i, per in items}
             with self._lock:
                 if generation != self.progress.generation or seq != self._refold_seq:
                     return  # a restart, or a newer change, replaced this one meanwhile
@@ -494,35 +580,44 @@ class RecordingSource:
                     (k for k in self._positions if k not in pos), key=self._positions.__getitem__
                 )
                 for i in rest:
-                    pos[i] = tl.append(self._perceptions[i])
+                    pos[i] = fold(tl, obstacles, i, self._perceptions[i])
                 self._timeline, self._positions = tl, pos
                 self.snapshots.clear()
-                self._obstacles.clear()
+                self._obstacles = obstacles
                 self.costmap_generation += 1
 
         self._refold = threading.Thread(target=refold, name="stereoviz-refold", daemon=True)
         self._refold.start()
 
-    def _attach(self, gen: int, timeline: Any) -> bool:
+    def _attach(self, gen: int, timeline: Any, spacing: float | None = None) -> bool:
         with self._lock:
             if gen != self.progress.generation:
                 return False
+            self._spacing, self._spacing_checked = spacing, False
             self._timeline = timeline
             self._grid = timeline.layers_now().grid  # the grid before the first update
             return True
 
     def _store(self, gen: int, index: int, frame: Any, per: Any) -> None:
         lidar = from_raw(index, frame, self.tf).lidar_points
+        if np.array_equal(lidar, per.lidar_points):
+            lidar = per.lidar_points  # the same points: held once, not twice
         panels = self._panel_images(frame, per)
         with self._lock:
             if gen != self.progress.generation:
                 return  # a stale worker finishing after a restart
-            self._perceptions[index] = per
+            if self._spacing is not None and not self._spacing_checked and per.cylinders:
+                # Once per run: the points must come back exactly as the processor sampled them.
+                self._spacing_checked = True
+                again = self._full(replace(per, obstacle_points=np.zeros((0, 3), np.float32)))
+                if not np.array_equal(again.obstacle_points, per.obstacle_points):
+                    self._spacing = None
+            self._perceptions[index] = self._slim(per)
             self._keep_panels(index, panels)
             if self._left_info is None:
                 self._left_info = frame.stereo.left_info
             self._positions[index] = self._timeline.append(per)
-            self._lidar[index] = lidar
+            self._keep_lidar(index, lidar)
             layers = self._timeline.layers_now(self._inflation)
             self.snapshots.put(index, _layers_dict(layers), layers.grid)
             self._obstacles.put(
@@ -539,6 +634,49 @@ class RecordingSource:
         """(raw, stored) bytes of the costmap snapshots."""
         return self.snapshots.raw_bytes, self.snapshots.stored_bytes
 
+    def memory_report(self) -> dict[str, tuple[int, int, int | None]]:
+        """What is held, per store: name → (entries, bytes of array data and blobs, most
+        entries kept). ``perceptions`` and ``obstacle snapshots`` grow with the processed steps
+        (bound None); every other store is an LRU cache bounded by count."""
+
+        def arrays(per: Any) -> int:
+            return sum(
+                int(getattr(per, k).nbytes)
+                for k in ("obstacle_points", "obstacle_index", "lidar_points")
+                if getattr(per, k, None) is not None
+            )
+
+        with self._lock:
+            pers = list(self._perceptions.values())
+            shared = {id(p.lidar_points) for p in pers}
+            out: dict[str, tuple[int, int, int | None]] = {
+                "perceptions": (len(pers), sum(arrays(p) for p in pers), None),
+                "annotated images": (
+                    len(self._panels),
+                    sum(len(a) + len(b) for a, b in self._panels.values()),
+                    self._panel_cache_size,
+                ),
+                # Points shared with a perception (processed steps) are counted there.
+                "lidar points": (
+                    len(self._lidar),
+                    sum(a.nbytes for a in self._lidar.values() if id(a) not in shared),
+                    self._lidar_cache_size,
+                ),
+                "obstacle snapshots": (len(self._obstacles), self._obstacles.stored_bytes, None),
+                "inflated layers": (
+                    len(self.snapshots),
+                    self.snapshots.stored_bytes,
+                    self.snapshots.max_items,
+                ),
+            }
+        with self._raw_lock:
+            out["decoded frames"] = (
+                len(self._raw),
+                sum(_frame_bytes(f) for f in self._raw.values()),
+                self._raw_cache_size,
+            )
+        return out
+
     def close(self) -> None:
         with self._prefetch_cv:
             self._closed = True
@@ -548,6 +686,14 @@ class RecordingSource:
             self._raw.clear()
             self._seq = None
             self._rec.__exit__(None, None, None)
+
+
+def _frame_bytes(frame: Any) -> int:
+    """Pixel bytes of a decoded SensorFrame (what dominates it)."""
+    stereo = getattr(frame, "stereo", None)
+    if stereo is None:
+        return 0
+    return int(stereo.left.data.nbytes + stereo.right.data.nbytes)
 
 
 class ProcessingWorker(threading.Thread):
@@ -572,7 +718,8 @@ class ProcessingWorker(threading.Thread):
         try:
             with src._open(src.path) as rec:
                 processor, timeline = self._pipeline(rec)
-                if not src._attach(self._generation, timeline):
+                spacing = getattr(getattr(processor, "params", None), "cylinder_spacing", None)
+                if not src._attach(self._generation, timeline, spacing):
                     return
                 for frame in rec.frames():
                     if self._stop_event.is_set():

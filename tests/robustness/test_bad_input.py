@@ -107,7 +107,10 @@ ARGUMENT_CASES = [
     ),  # fmt: skip
     (["--inflation-radius", "-1"], r"inflation_radius: expected a finite number >= 0, got -1"),
     (["--robot-radius", "-1"], r"robot_radius: expected > 0 m, got -1\.0"),
-    (["--cost-scaling-factor", "nan"], r"^--cost-scaling-factor: expected a finite number, got nan$"),
+    (
+        ["--cost-scaling-factor", "nan"],
+        r"^--cost-scaling-factor: expected a finite number, got nan$",
+    ),
 ]
 
 
