@@ -199,15 +199,17 @@ def raytrace_offsets(
     dt = np.float32 if lmax <= 1024 and (y_max + 1) * step < 2**24 else np.float64
     col = (slice(None), None)
     i = np.minimum(np.arange(lmax, dtype=dt)[None, :], r.end.astype(dt)[col])
-    t = i * r.db.astype(dt)[col]
-    t += (r.e0 + 0.5).astype(dt)[col]
-    t *= r.inv_da.astype(dt)[col]
+    # floor((e0 + 0.5 + i * db) / da) as i * (db / da) + (e0 + 0.5) / da: one multiply-add
+    # fewer per cell; the products' rounding (~lmax * 1.2e-7) stays far inside the 0.5 / da
+    # margin, so the floor is unchanged.
+    t = i * (r.db * r.inv_da).astype(dt)[col]
+    t += ((r.e0 + 0.5) * r.inv_da).astype(dt)[col]
     np.floor(t, out=t)
     t *= (r.yb * step + r.xb).astype(dt)[col]
-    flat = i * (r.ya * step + r.xa).astype(dt)[col]
-    flat += (r.sy0 * step + r.sx0).astype(dt)[col]
-    flat += t
-    return flat.astype(np.intp).reshape(-1)
+    t += (r.sy0 * step + r.sx0).astype(dt)[col]
+    i *= (r.ya * step + r.xa).astype(dt)[col]
+    i += t
+    return i.astype(np.intp).reshape(-1)
 
 
 def clip_ray_ends(

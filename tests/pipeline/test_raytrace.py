@@ -130,7 +130,9 @@ def test_uneven_ray_lengths_use_the_same_cells():
 
 @pytest.mark.parametrize(
     ("size", "max_len"),
-    [(120, 60), (3000, UINT_MAX), (5000, 40)],  # float32 path, long rays, offsets >= 2**24
+    # float32 path, float32 at its longest rays (lmax ~1000: the rounding margin is tightest),
+    # long rays, offsets >= 2**24
+    [(120, 60), (2000, 1000), (3000, UINT_MAX), (5000, 40)],
 )
 def test_offsets_set_exactly_the_traced_cells(size, max_len):
     rng = np.random.default_rng(size)
