@@ -220,7 +220,7 @@ def _write_frame_outputs(
         for e in per.estimates
     ]
     boxes = [e.left_box for e in per.estimates]
-    raw_info = getattr(frame, "raw_left_info", None)
+    raw_info = frame.raw_left_info
     if raw_info is not None:
         # Foxglove overlays the annotations on the recorded (raw) image: draw them there.
         from stereoviz.pipeline.rectify import unrectify_box

@@ -233,15 +233,14 @@ class StereoRectifier:
         """The simulator's true boxes of the remapped sides, moved into rectified pixels like
         their images (a box's bent outline is bounded again), and the raw left CameraInfo."""
         raw = frame.stereo
-        plan = plan_rectification(
-            raw.left_info, raw.right_info, rectified_sides=self.rectified_sides
-        )
-        out: dict[str, Any] = {"raw_left_info": raw.left_info} if plan["left"] else {}
-        for side, boxes, info, new in (
-            ("left", frame.gt_left, raw.left_info, stereo.left_info),
-            ("right", frame.gt_right, raw.right_info, stereo.right_info),
+        # rectify_pair hands a side's image back unchanged unless it remapped it.
+        left_remapped, right_remapped = stereo.left is not raw.left, stereo.right is not raw.right
+        out: dict[str, Any] = {"raw_left_info": raw.left_info} if left_remapped else {}
+        for key, boxes, info, new, remapped in (
+            ("gt_left", frame.gt_left, raw.left_info, stereo.left_info, left_remapped),
+            ("gt_right", frame.gt_right, raw.right_info, stereo.right_info, right_remapped),
         ):
-            if boxes and plan[side]:
+            if boxes and remapped:
                 P = np.asarray(new.P, dtype=np.float64).reshape(3, 4)
-                out[f"gt_{side}"] = [replace(b, box=rectify_box(b.box, info, P)) for b in boxes]
+                out[key] = [replace(b, box=rectify_box(b.box, info, P)) for b in boxes]
         return out

@@ -90,19 +90,13 @@ def browser() -> Iterator[Any]:
 
 @pytest.fixture(scope="module")
 def viewer(tmp_path_factory: pytest.TempPathFactory, browser: Any) -> Iterator[Any]:
-    from stereoviz.ui.app import ViewerApp
-    from stereoviz.ui.layout import load_layout, shipped_layouts_dir
-
     root = tmp_path_factory.mktemp("recordings")
     fakes.write_recording(root / "default.mcap", 30, (320, 240))
     fakes.write_recording(root / "second.mcap", 10, (320, 240))
-    app = ViewerApp(
+    app = fakes.viewer_app(
         root,
-        layout=load_layout(shipped_layouts_dir() / "default.json"),
-        layouts_dir=shipped_layouts_dir(),
-        export_dir=tmp_path_factory.mktemp("exports"),
+        tmp_path_factory.mktemp("exports"),
         host="127.0.0.1",
-        port=0,
         pipeline_factory=lambda layout: fakes.pipeline(),
     )
     try:

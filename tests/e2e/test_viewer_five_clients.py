@@ -206,18 +206,12 @@ def settle(tabs: list[ClientTab], viewer: Any, timeout: float = 45.0) -> float:
 
 @pytest.fixture(scope="module")
 def viewer(tmp_path_factory: pytest.TempPathFactory, browser: Any) -> Iterator[Any]:  # noqa: F811
-    from stereoviz.ui.app import ViewerApp
-    from stereoviz.ui.layout import load_layout, shipped_layouts_dir
-
     root = tmp_path_factory.mktemp("recordings")
     fakes.write_recording(root / "default.mcap", N_FRAMES, (320, 240))
-    app = ViewerApp(
+    app = fakes.viewer_app(
         root,
-        layout=load_layout(shipped_layouts_dir() / "default.json"),
-        layouts_dir=shipped_layouts_dir(),
-        export_dir=tmp_path_factory.mktemp("exports"),
+        tmp_path_factory.mktemp("exports"),
         host="127.0.0.1",
-        port=0,
         pipeline_factory=lambda layout: fakes.pipeline(),
     )
     try:

@@ -234,3 +234,19 @@ def write_recording(path: Any, n: int = 20, size: tuple[int, int] = (64, 48)) ->
             scan = make_frame(i).lidar
             rec.write_value("/scan", scan, s)
     return path
+
+
+def viewer_app(root: Any, export_dir: Any, **kwargs: Any) -> Any:
+    """A ``ViewerApp`` on ``root`` with the shipped default layout, its layouts folder and a
+    free port; ``kwargs`` (``open_recording``, ``pipeline_factory``, ``host`` …) go through."""
+    from stereoviz.ui.app import ViewerApp
+    from stereoviz.ui.layout import load_layout, shipped_layouts_dir
+
+    kwargs.setdefault("port", 0)
+    return ViewerApp(
+        root,
+        layout=load_layout(shipped_layouts_dir() / "default.json"),
+        layouts_dir=shipped_layouts_dir(),
+        export_dir=export_dir,
+        **kwargs,
+    )

@@ -17,7 +17,7 @@ import fakes  # noqa: E402
 
 from stereoviz.errors import ConfigError  # noqa: E402
 from stereoviz.ui.app import ViewerApp  # noqa: E402
-from stereoviz.ui.layout import load_layout, shipped_layouts_dir  # noqa: E402
+from stereoviz.ui.layout import load_layout  # noqa: E402
 from stereoviz.ui.panels import PLAY, STEP_FWD  # noqa: E402
 
 
@@ -42,12 +42,9 @@ def recordings(tmp_path: Path) -> Path:
 def app(recordings: Path, tmp_path: Path) -> Iterator[ViewerApp]:
     perceivers: list[fakes.FakePerceiver] = []
 
-    viewer = ViewerApp(
+    viewer = fakes.viewer_app(
         recordings,
-        layout=load_layout(shipped_layouts_dir() / "default.json"),
-        layouts_dir=shipped_layouts_dir(),
-        export_dir=tmp_path / "exports",
-        port=0,
+        tmp_path / "exports",
         open_recording=lambda path, layout: fakes.FakeRecording(path, 20),
         pipeline_factory=lambda layout: fakes.pipeline(perceivers),
     )

@@ -26,7 +26,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fakes  # noqa: E402
 
 from stereoviz.ui.app import ViewerApp  # noqa: E402
-from stereoviz.ui.layout import load_layout, shipped_layouts_dir  # noqa: E402
 
 
 @pytest.fixture()
@@ -34,12 +33,9 @@ def app(tmp_path: Path) -> Iterator[ViewerApp]:
     root = tmp_path / "recordings"
     root.mkdir()
     (root / "default.mcap").write_bytes(b"\x89MCAP0\r\n")  # the fake reader ignores the bytes
-    viewer = ViewerApp(
+    viewer = fakes.viewer_app(
         root,
-        layout=load_layout(shipped_layouts_dir() / "default.json"),
-        layouts_dir=shipped_layouts_dir(),
-        export_dir=tmp_path / "exports",
-        port=0,
+        tmp_path / "exports",
         open_recording=lambda path, layout: fakes.FakeRecording(path, 20),
         pipeline_factory=lambda layout: None,  # raw frames: nothing runs behind
     )
