@@ -184,6 +184,41 @@ def image_from_ros(msg: Any) -> ImageFrame:
     return ImageFrame(stamp_to_ns(msg.header.stamp), _frame(msg.header.frame_id), enc, out)
 
 
+# JPEG start-of-frame markers (baseline, extended, progressive, lossless; Huffman and arithmetic),
+# whose segment holds the component count; DHT (C4), JPG (C8) and DAC (CC) share the range.
+_SOF_MARKERS = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+
+
+def jpeg_components(data: bytes) -> int | None:
+    """Number of colour components a JPEG declares in its start-of-frame segment (1 grey, 3
+    colour, 4 CMYK), or None when ``data`` is not a JPEG or the segment cannot be found.
+
+    Walks the marker segments from SOI (each ``FF xx`` with a big-endian length) up to the
+    first SOF, as a decoder does; padding ``FF`` bytes between segments are skipped."""
+    n = len(data)
+    if n < 4 or data[0] != 0xFF or data[1] != 0xD8:
+        return None
+    i = 2
+    while i + 3 < n:
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker == 0x01 or 0xD0 <= marker <= 0xD8:  # TEM, RSTn, SOI: no length
+            i += 2
+            continue
+        if marker in (0xD9, 0xDA):  # EOI or start of scan before any SOF
+            return None
+        length = (data[i + 2] << 8) | data[i + 3]
+        if marker in _SOF_MARKERS:
+            # length(2) precision(1) height(2) width(2) components(1)
+            return int(data[i + 9]) if length >= 8 and i + 9 < n else None
+        i += 2 + length
+    return None
+
+
 def compressed_image_from_ros(msg: Any) -> ImageFrame:
     """``sensor_msgs/msg/CompressedImage`` (jpeg, png; image_transport format strings such as
     ``"bgr8; jpeg compressed bgr8"`` and ``"16UC1; compressedDepth png"``) → ImageFrame:
@@ -203,7 +238,15 @@ def compressed_image_from_ros(msg: Any) -> ImageFrame:
         encoding = low.split(";")[0].strip()
     img = None
     if data:
-        img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+        buf = np.frombuffer(data, dtype=np.uint8)
+        if jpeg_components(data) == 3:
+            # libjpeg writes RGB as cheaply as BGR: no channel swap afterwards (same pixels).
+            img = cv2.imdecode(buf, cv2.IMREAD_COLOR_RGB)
+            if img is not None:
+                return ImageFrame(
+                    stamp_to_ns(msg.header.stamp), _frame(msg.header.frame_id), encoding, img
+                )
+        img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     if img is None:
         raise FieldError("data", f"a decodable {encoding} image", f"{len(data)} undecodable bytes")
     if img.ndim == 3:
