@@ -370,10 +370,11 @@ def _gated_points(obs: Observation) -> np.ndarray:
     p = np.asarray(obs.points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"points: expected (N, 3) metres, got {p.shape}")
-    z = p[:, 2]
-    keep = np.isfinite(p).all(axis=1)
-    keep &= (z >= obs.params.min_obstacle_height) & (z <= obs.params.max_obstacle_height)
-    return p[keep]
+    x, y, z = p.T
+    # Column by column: numpy's row-wise ``all(axis=1)`` over 3 values is several times slower.
+    keep = (z >= obs.params.min_obstacle_height) & (z <= obs.params.max_obstacle_height)
+    keep &= np.isfinite(z) & np.isfinite(x) & np.isfinite(y)
+    return p if keep.all() else p[keep]
 
 
 def _origin(obs: Observation) -> np.ndarray:
@@ -413,6 +414,20 @@ def _ray_ends(
     return int(x0), int(y0), x1[valid], y1[valid]
 
 
+def _distinct_cells(cells: np.ndarray, n_cells: int) -> np.ndarray:
+    """The distinct values of ``cells`` (flat indices < ``n_cells``), ascending, as ``np.unique``.
+
+    A cloud of thousands of points on a grid of ~10^5 cells: a mark-and-collect over the grid
+    is several times cheaper than sorting or hashing the points; a grid much larger than the
+    cloud would make the collect cost more than the sort, so those go to ``np.unique``.
+    """
+    if n_cells > 32 * len(cells) + 4096:
+        return np.unique(cells)
+    seen = np.zeros(n_cells, dtype=np.bool_)
+    seen[cells] = True
+    return np.flatnonzero(seen)
+
+
 def _raytrace_freespace(
     costmap: Costmap2D, origin: np.ndarray, pts: np.ndarray, p: ObstacleLayerParams
 ) -> None:
@@ -424,7 +439,7 @@ def _raytrace_freespace(
     # A ray depends only on its start and end cells, so one ray per distinct end cell clears
     # exactly nav2's cells: a dense cloud (the stereo cylinders: ~9,000 points in ~200
     # cells) or close LiDAR returns cost one ray per cell.
-    cells = np.unique(y1 * g.width + x1)
+    cells = _distinct_cells(y1 * g.width + x1, g.width * g.height)
     offsets = raytrace_offsets(
         x0,
         y0,
@@ -440,7 +455,9 @@ def _raytrace_freespace(
 def _mark(costmap: Costmap2D, origin: np.ndarray, pts: np.ndarray, p: ObstacleLayerParams) -> None:
     if len(pts) == 0:
         return
-    d2 = np.sum(np.square(pts - origin), axis=1)
+    # The same sum, in the same order, as ``np.sum(np.square(pts - origin), axis=1)``.
+    dx, dy, dz = pts[:, 0] - origin[0], pts[:, 1] - origin[1], pts[:, 2] - origin[2]
+    d2 = dx * dx + dy * dy + dz * dz
     keep = (d2 < p.obstacle_max_range * p.obstacle_max_range) & (
         d2 >= p.obstacle_min_range * p.obstacle_min_range
     )

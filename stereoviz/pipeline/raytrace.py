@@ -229,8 +229,18 @@ def clip_ray_ends(
     the already-clipped point but scaling the original direction; ends past the high edges stop
     :data:`MAP_END_MARGIN` inside. Returns the clipped (N,) float64 ``wx, wy``.
     """
-    wx = np.asarray(wx, dtype=np.float64).copy()
-    wy = np.asarray(wy, dtype=np.float64).copy()
+    wx = np.array(wx, dtype=np.float64)
+    wy = np.array(wy, dtype=np.float64)
+    # Only ends off the map move: clip those (a dense cloud on the map costs one test).
+    off = (wx < map_origin_x) | (wy < map_origin_y) | (wx > map_end_x) | (wy > map_end_y)
+    if not off.any():
+        return wx, wy
+    if not off.all():
+        cx, cy = clip_ray_ends(
+            ox, oy, wx[off], wy[off], map_origin_x, map_origin_y, map_end_x, map_end_y
+        )
+        wx[off], wy[off] = cx, cy
+        return wx, wy
     a = wx - ox
     b = wy - oy
     with np.errstate(divide="ignore", invalid="ignore"):

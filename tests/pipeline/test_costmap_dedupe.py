@@ -48,3 +48,11 @@ def test_dense_cloud_gives_the_same_layer(seed: int, min_range: float) -> None:
     assert np.array_equal(fast.costs, _reference(grid, origin, pts, p))
     x0, y0, x1, y1 = cm._ray_ends(fast, origin, cm._gated_points(cm.Observation(origin, pts, p)))
     assert len(np.unique(y1 * grid.width + x1)) < len(x1) / 4  # the clusters share cells
+
+
+@pytest.mark.parametrize(("n_points", "n_cells"), [(0, 10), (5, 10), (2000, 50_000), (50, 10**7)])
+def test_distinct_cells_equals_np_unique(n_points: int, n_cells: int) -> None:
+    rng = np.random.default_rng(n_points)
+    cells = rng.integers(0, n_cells, n_points)
+    got = cm._distinct_cells(cells, n_cells)
+    assert np.array_equal(got, np.unique(cells))  # both branches: the grid scan and the sort

@@ -174,3 +174,35 @@ def test_convex_fill_of_a_triangle_hand_traced():
     assert got == want
     with pytest.raises(ValueError, match="polygon: expected >= 3 vertex cells"):
         convex_fill_cells(np.array([0, 1]), np.array([0, 1]))
+
+
+def _clip_all_reference(ox, oy, wx, wy, x_lo, y_lo, x_hi, y_hi):
+    """nav2's four edge tests applied to every end (the code before the on-map shortcut)."""
+    wx, wy = np.array(wx, dtype=np.float64), np.array(wy, dtype=np.float64)
+    a, b = wx - ox, wy - oy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m, t = wx < x_lo, (x_lo - ox) / a
+        wy, wx = np.where(m, oy + b * t, wy), np.where(m, x_lo, wx)
+        m, t = wy < y_lo, (y_lo - oy) / b
+        wx, wy = np.where(m, ox + a * t, wx), np.where(m, y_lo, wy)
+        m, t = wx > x_hi, (x_hi - ox) / a
+        wy, wx = np.where(m, oy + b * t, wy), np.where(m, x_hi - MAP_END_MARGIN, wx)
+        m, t = wy > y_hi, (y_hi - oy) / b
+        wx, wy = np.where(m, ox + a * t, wx), np.where(m, y_hi - MAP_END_MARGIN, wy)
+    return wx, wy
+
+
+@pytest.mark.parametrize("share_off", [0.0, 0.03, 0.5, 1.0])
+def test_clip_ray_ends_mixed_cloud_matches_clipping_every_end(share_off: float) -> None:
+    rng = np.random.default_rng(int(share_off * 100))
+    n = 3000
+    wx, wy = rng.uniform(0.0, 10.0, n), rng.uniform(0.0, 10.0, n)
+    off = rng.random(n) < share_off
+    wx[off] = rng.uniform(-30, 40, off.sum())
+    wy[off] = rng.uniform(-30, 40, off.sum())
+    wx[:3], wy[:3] = (10.0, 0.0, np.nan), (10.0, 0.0, 4.0)  # on the edges, and a NaN
+    got = clip_ray_ends(2.5, 3.5, wx, wy, 0.0, 0.0, 10.0, 10.0)
+    want = _clip_all_reference(2.5, 3.5, wx, wy, 0.0, 0.0, 10.0, 10.0)
+    for g, w in zip(got, want, strict=True):
+        assert np.array_equal(g, w, equal_nan=True)
+    assert not np.shares_memory(got[0], wx)  # the caller's arrays are never written
