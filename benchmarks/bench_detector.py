@@ -7,6 +7,10 @@ the median CPU time of the process (all threads; less sensitive to other load on
 and the share of preprocessing (letterbox + tensor) and postprocessing (decode + NMS + scaling)
 in the median wall time. Modes take turns pair by pair so load from elsewhere hits all alike.
 
+Then the work outside the network alone, ``--prepost`` times (0: skip) per input encoding
+(RGB, mono8, RGBA): preprocessing of the pair as one batch and postprocessing of the network's
+stored output for it, without inference, so the figures are not diluted by its noise.
+
 Without ``--model`` it uses the shipped model if there is one, otherwise a synthetic network
 built here with onnx.helper: a YOLOv8n-sized conv stack (stride-2 stages of 16-32-64-128-256
 channels, 2.0 GFLOPs per 256x320 image against YOLOv8n's 1.75) ending in a head of YOLOv8n's
@@ -209,6 +213,34 @@ def bench(dets: dict[str, Detector], pair, warmup: int, repeat: int) -> dict[str
     }
 
 
+def bench_prepost(det: Detector, pair, repeat: int) -> dict[str, dict[str, float]]:
+    """Median ms per pair of ``det._preprocess`` (both images, one batch) and of
+    ``det._postprocess`` on the network's output for them, per input encoding; the encodings
+    take turns so that load from elsewhere falls on all alike."""
+    left, right = pair
+    inputs = {
+        "rgb8": [left, right],
+        # The green channel as a mono camera would give it; RGBA with an opaque alpha.
+        "mono8": [np.ascontiguousarray(im[..., 1]) for im in pair],
+        "rgba8": [np.dstack([im, np.full(im.shape[:2], 255, np.uint8)]) for im in pair],
+    }
+    tensor, params, _ = det._preprocess(inputs["rgb8"])
+    # One image a run: any batch the export has takes it (a short batch is padded).
+    raw = np.concatenate([det._infer(det._sessions[0], tensor[i : i + 1]) for i in range(2)])
+    shapes = [im.shape[:2] for im in inputs["rgb8"]]
+    samples: dict[str, dict[str, list[float]]] = {k: {"pre": [], "post": []} for k in inputs}
+    for _ in range(repeat):
+        for name, images in inputs.items():
+            t0 = time.perf_counter()
+            _, params, _ = det._preprocess(images)
+            t1 = time.perf_counter()
+            det._postprocess(raw, params, shapes)
+            t2 = time.perf_counter()
+            samples[name]["pre"].append((t1 - t0) * 1e3)
+            samples[name]["post"].append((t2 - t1) * 1e3)
+    return {name: {k: statistics.median(v) for k, v in s.items()} for name, s in samples.items()}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, help="ONNX model (default: shipped, else synthetic)")
@@ -216,6 +248,7 @@ def main() -> int:
     ap.add_argument("--warmup", type=int, default=5)
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--modes", default="batched,sequential,parallel")
+    ap.add_argument("--prepost", type=int, default=200, help="repeats of pre/post alone (0: skip)")
     ap.add_argument("--json", type=Path, help="also write the figures as JSON here")
     args = ap.parse_args()
 
@@ -264,6 +297,15 @@ def main() -> int:
         "turns; pre = letterbox + "
         "tensor, post = decode + NMS + scaling)"
     )
+    prepost = bench_prepost(probe, pair, args.prepost) if args.prepost > 0 else {}
+    if prepost:
+        print(
+            f"outside the network, ms per pair (median of {args.prepost}; no inference in "
+            "between, so caches stay warm: the table above has them as the pipeline does)"
+        )
+        print(f"{'input':<11} {'pre':>7} {'post':>7}")
+        for name, r in prepost.items():
+            print(f"{name:<11} {r['pre']:7.3f} {r['post']:7.3f}")
     if args.json:
         result = {
             "model": label,
@@ -279,6 +321,8 @@ def main() -> int:
             "load_average": load,
             "modes": results,
             "skipped": skipped,
+            "prepost": prepost,
+            "prepost_repeat": args.prepost,
         }
         args.json.write_text(json.dumps(result, indent=1))
     tmp.cleanup()

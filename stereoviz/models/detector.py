@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ast
 import os
+import threading
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -191,6 +192,9 @@ class Detector:
             self._sessions = [self._open_session(half), self._open_session(half)]
             self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="stereoviz-ort")
         self._timings: dict[str, float] = {}
+        # Per-thread scratch for the input tensors (see dd.TensorBuffers): two slots, as the
+        # sequential and parallel pair modes hold both images' tensors before inference.
+        self._buffers = threading.local()
 
     # ---------------------------------------------------------------------------------------
     # Loading
@@ -399,7 +403,7 @@ class Detector:
             left, right = self.detect_images([left_rgb, right_rgb])
             return left, right
         # Each image on its own, as two Ultralytics predict calls would see them.
-        pre = [self._preprocess([im]) for im in (left_rgb, right_rgb)]
+        pre = [self._preprocess([im], slot=i) for i, im in enumerate((left_rgb, right_rgb))]
         t1 = time.perf_counter()
         if self.mode == "parallel" and self._pool is not None:
             futures = [
@@ -428,7 +432,7 @@ class Detector:
         Each image: (H, W, 3) uint8 RGB, (H, W, 4) RGBA or (H, W) mono8. Returns one list of
         detections per image, highest score first.
         """
-        images = [_as_rgb(im) for im in images]
+        images = list(images)
         if not images:
             return []
         tensors, boxes, pre_ms = self._preprocess(images)
@@ -450,20 +454,36 @@ class Detector:
         return dets
 
     def _preprocess(
-        self, images: Sequence[np.ndarray]
+        self, images: Sequence[np.ndarray], slot: int = 0
     ) -> tuple[np.ndarray, list[dd.Letterbox], float]:
-        """Letterbox and stack images: (B, 3, h, w) tensor, their letterboxes, milliseconds."""
+        """Letterbox and stack images: (B, 3, h, w) tensor, their letterboxes, milliseconds.
+
+        Mono and RGBA images go to ``dd.letterbox_tensor`` as they are: it resizes them in their
+        own channel count, which gives the RGB conversion's values without copying every pixel.
+        The tensor lives in this thread's buffers of ``slot``: the next call with the same slot
+        overwrites it, so it must reach onnxruntime first (it does: nothing else keeps it).
+        """
         t0 = time.perf_counter()
-        images = [_as_rgb(im) for im in images]
+        for im in images:
+            _check_image(im)
         # Ultralytics uses the minimum rectangle only for free-shape exports and same-size images.
-        auto = self.dynamic_shape and len({im.shape for im in images}) == 1
+        auto = self.dynamic_shape and len({im.shape[:2] for im in images}) == 1
         params = [
             dd.letterbox_params(im.shape[:2], self.input_size, auto=auto, stride=self.stride)
             for im in images
         ]
-        padded = [dd.apply_letterbox(im, p) for im, p in zip(images, params, strict=True)]
-        tensor = dd.to_input_tensor(padded, dtype=self._input_dtype)
+        tensor = dd.letterbox_tensor(
+            images, params, dtype=self._input_dtype, buffers=self._tensor_buffers(slot)
+        )
         return tensor, params, (time.perf_counter() - t0) * 1e3
+
+    def _tensor_buffers(self, slot: int) -> dd.TensorBuffers:
+        slots = getattr(self._buffers, "slots", None)
+        if slots is None:
+            slots = self._buffers.slots = {}
+        if slot not in slots:
+            slots[slot] = dd.TensorBuffers()
+        return slots[slot]
 
     def _infer(self, session: Any, tensor: np.ndarray) -> np.ndarray:
         n = tensor.shape[0]
@@ -490,17 +510,20 @@ class Detector:
                 )
             decoded = dd.decode_yolo_raw(raw, self.conf, self.iou, self.max_det, self.classes)
         result = []
+        names = self._names
         for dets, p, shape in zip(decoded, params, shapes, strict=True):
-            boxes = dd.scale_boxes(dets[:, :4], p, (int(shape[0]), int(shape[1])))
+            # tolist() gives the same Python floats as float() of each numpy scalar, at once.
+            boxes = dd.scale_boxes(dets[:, :4], p, (int(shape[0]), int(shape[1]))).tolist()
+            scores, class_ids = dets[:, 4].tolist(), [int(c) for c in dets[:, 5].tolist()]
             result.append(
                 [
                     Detection(
-                        class_id=int(c),
-                        class_name=self._names.get(int(c), f"class{int(c)}"),
-                        score=float(s),
-                        box=(float(b[0]), float(b[1]), float(b[2]), float(b[3])),
+                        class_id=c,
+                        class_name=names.get(c, f"class{c}"),
+                        score=s,
+                        box=(b[0], b[1], b[2], b[3]),
                     )
-                    for b, s, c in zip(boxes, dets[:, 4], dets[:, 5], strict=True)
+                    for b, s, c in zip(boxes, scores, class_ids, strict=True)
                 ]
             )
         return result
@@ -521,15 +544,11 @@ def _as_hw(size: Any) -> tuple[int, int]:
     return vals[0], vals[1]
 
 
-def _as_rgb(image: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 RGB from RGB, RGBA or mono8 input."""
+def _check_image(image: np.ndarray) -> None:
+    """Accept (H, W, 3) uint8 RGB, (H, W, 4) RGBA or (H, W) mono8; raise ValueError otherwise."""
     if not isinstance(image, np.ndarray) or image.dtype != np.uint8:
         found = image.dtype if isinstance(image, np.ndarray) else type(image).__name__
         raise ValueError(f"detector input must be a uint8 image, found {found}")
-    if image.ndim == 2:
-        return np.repeat(image[:, :, None], 3, axis=2)
-    if image.ndim == 3 and image.shape[2] == 3:
-        return image
-    if image.ndim == 3 and image.shape[2] == 4:
-        return np.ascontiguousarray(image[:, :, :3])
+    if image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (3, 4)):
+        return
     raise ValueError(f"detector input must be (H, W, 3), (H, W, 4) or (H, W), found {image.shape}")

@@ -17,6 +17,7 @@ decreasing score.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -95,10 +96,12 @@ def apply_letterbox(
 ) -> np.ndarray:
     """Resize (bilinear, as Ultralytics) and pad ``image`` (H, W, 3) uint8 into the model input.
 
-    Returns (h, w, 3) uint8 with the channel order of ``image`` unchanged.
+    Returns a new (h, w, 3) uint8 array with the channel order of ``image`` unchanged.
     """
     if image.shape[1::-1] != params.new_unpad:
         image = cv2.resize(image, params.new_unpad, interpolation=cv2.INTER_LINEAR)
+        if not (params.top or params.bottom or params.left or params.right):
+            return image  # already a fresh array: padding by zero would only copy it
     return cv2.copyMakeBorder(
         image,
         params.top,
@@ -129,12 +132,142 @@ def letterbox(
 
 
 def to_input_tensor(images: Sequence[np.ndarray], dtype: type = np.float32) -> np.ndarray:
-    """Stack letterboxed (h, w, 3) uint8 RGB images into a (B, 3, h, w) tensor scaled to 0…1."""
-    batch = np.stack(images)  # (B, h, w, 3) uint8
-    out: np.ndarray = np.empty((batch.shape[0], 3, batch.shape[1], batch.shape[2]), dtype=dtype)
-    # Divide (not multiply by 1/255) so values match Ultralytics' float division bit for bit.
-    np.divide(batch.transpose(0, 3, 1, 2), dtype(255.0), out=out, dtype=dtype)
+    """Stack letterboxed (h, w, 3) uint8 RGB images into a (B, 3, h, w) tensor scaled to 0…1.
+
+    ``dtype``: float32 or float16. Values are ``uint8 / dtype(255)``, as Ultralytics computes them.
+    """
+    if not images:
+        raise ValueError("to_input_tensor needs at least one image, got none")
+    shape = images[0].shape
+    for im in images:
+        if im.dtype != np.uint8 or im.ndim != 3 or im.shape[2] != 3 or im.shape != shape:
+            raise ValueError(
+                f"to_input_tensor needs (h, w, 3) uint8 images of one shape {shape}, "
+                f"found {im.dtype} {im.shape}"
+            )
+    out: np.ndarray = np.empty((len(images), 3, shape[0], shape[1]), dtype=dtype)
+    planes = np.empty((3, shape[0], shape[1]), dtype=np.uint8)
+    for b, im in enumerate(images):
+        _split_into(im, list(planes))
+        _scale_into(planes, out[b])
     return out
+
+
+class TensorBuffers:
+    """Arrays that :func:`letterbox_tensor` reuses from call to call while shapes repeat.
+
+    A fresh 2.6 MB tensor, its uint8 planes and the resized images each frame cost hundreds of
+    page faults per 640x480 pair as glibc maps and unmaps them; reused, they cost none. The
+    tensor returned with a ``TensorBuffers`` is overwritten by the next call given the same
+    one: use it first (the detector hands it to onnxruntime at once) or copy it. One per
+    thread: nothing here is locked.
+    """
+
+    def __init__(self) -> None:
+        self._arrays: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, shape: tuple[int, ...], dtype: type) -> np.ndarray:
+        """The array called ``name`` with this shape and dtype (contents undefined)."""
+        a = self._arrays.get(name)
+        if a is None or a.shape != shape or a.dtype != dtype:
+            a = self._arrays[name] = np.empty(shape, dtype=dtype)
+        return a
+
+
+def letterbox_tensor(
+    images: Sequence[np.ndarray],
+    params: Sequence[Letterbox],
+    *,
+    dtype: type = np.float32,
+    pad_value: int = PAD_VALUE,
+    buffers: TensorBuffers | None = None,
+) -> np.ndarray:
+    """Letterbox images straight into the (B, 3, h, w) model input tensor, scaled to 0…1.
+
+    ``images``: uint8 (H, W, 3) RGB, (H, W, 4) RGBA (alpha is dropped) or (H, W) mono (copied to
+    all three channels), each with its :func:`letterbox_params` (one ``shape`` for all).
+    ``buffers``: reuse these arrays, the returned tensor included (see :class:`TensorBuffers`);
+    without, every array is new.
+
+    Bit for bit ``to_input_tensor([apply_letterbox(rgb, p) ...], dtype)`` of the RGB images, in
+    fewer passes: each image is resized once in its own channel count (cv2's 8-bit bilinear
+    resize is fixed-point, each channel computed as it would be alone), deinterleaved by
+    ``cv2.split`` into contiguous uint8 planes with the padding around them, and divided into
+    its slice of the tensor by one contiguous ``np.divide`` while the planes are in cache. The
+    transposing divide and the ``copyMakeBorder`` copy of every pixel are what this saves.
+    """
+    if not images or len(images) != len(params):
+        raise ValueError(
+            f"letterbox_tensor needs one Letterbox per image, got {len(images)} images "
+            f"and {len(params)} letterboxes"
+        )
+    h, w = params[0].shape
+    if any(p.shape != (h, w) for p in params):
+        found = sorted({p.shape for p in params})
+        raise ValueError(f"letterbox_tensor needs one padded shape for all images, got {found}")
+    for im in images:
+        if im.dtype != np.uint8 or not (im.ndim == 2 or (im.ndim == 3 and im.shape[2] in (3, 4))):
+            raise ValueError(
+                "letterbox_tensor needs uint8 (H, W, 3), (H, W, 4) or (H, W) images, "
+                f"found {im.dtype} {im.shape}"
+            )
+    bufs = buffers if buffers is not None else TensorBuffers()
+    out = bufs.get("tensor", (len(images), 3, h, w), dtype)
+    planes = bufs.get("planes", (3, h, w), np.uint8)
+    for b, (image, p) in enumerate(zip(images, params, strict=True)):
+        _letterbox_planes(image, p, planes, pad_value, bufs)
+        _scale_into(planes, out[b])
+    return out
+
+
+def _letterbox_planes(
+    image: np.ndarray, p: Letterbox, dst: np.ndarray, pad_value: int, bufs: TensorBuffers
+) -> None:
+    """Resize ``image`` (H, W[, C]) uint8 into ``dst`` (3, h, w) uint8 planes, padding around."""
+    nw, nh = p.new_unpad
+    top, left = p.top, p.left
+    if p.top or p.bottom or p.left or p.right:
+        dst[:, :top] = pad_value
+        dst[:, top + nh :] = pad_value
+        dst[:, top : top + nh, :left] = pad_value
+        dst[:, top : top + nh, left + nw :] = pad_value
+    roi = [dst[c, top : top + nh, left : left + nw] for c in range(3)]
+    resize = image.shape[1::-1] != p.new_unpad
+    if image.ndim == 2:
+        if resize:
+            _resize_into(image, roi[0])
+        else:
+            np.copyto(roi[0], image)
+        np.copyto(roi[1], roi[0])
+        np.copyto(roi[2], roi[0])
+        return
+    if resize:
+        image = _resize_into(image, bufs.get("resized", (nh, nw, image.shape[2]), np.uint8))
+    _split_into(image, roi)
+
+
+def _resize_into(image: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Bilinear resize (Ultralytics' cv2.INTER_LINEAR) of ``image`` into ``dst``; returns dst."""
+    got = cv2.resize(image, dst.shape[1::-1], dst=dst, interpolation=cv2.INTER_LINEAR)
+    if got is not dst:  # cv2's dst contract is "may reallocate": keep the values either way
+        np.copyto(dst, got)
+    return dst
+
+
+def _split_into(image: np.ndarray, planes: list[np.ndarray]) -> None:
+    """Deinterleave the first three channels of (h, w, C) uint8 ``image`` into ``planes``."""
+    extra = [np.empty(image.shape[:2], np.uint8) for _ in range(image.shape[2] - 3)]
+    got = cv2.split(image, planes + extra)
+    # cv2 writes in place when the views fit; else copy what it returned.
+    for g, plane in zip(got[:3], planes, strict=True):
+        if g is not plane:
+            np.copyto(plane, g)
+
+
+def _scale_into(planes: np.ndarray, out: np.ndarray) -> None:
+    """``out = planes / 255`` in ``out``'s dtype: contiguous in, contiguous out."""
+    # Divide (not multiply by 1/255) so values match Ultralytics' float division bit for bit.
+    np.divide(planes, out.dtype.type(255.0), out=out, dtype=out.dtype)
 
 
 def scale_boxes(boxes: np.ndarray, params: Letterbox, image_shape: tuple[int, int]) -> np.ndarray:
@@ -148,6 +281,8 @@ def scale_boxes(boxes: np.ndarray, params: Letterbox, image_shape: tuple[int, in
     by a pixel (101x403 at 256: LetterBox makes it 256 px wide, scale_boxes assumes 255), moving
     its boxes by up to half a pixel; for static exports both are identical.
     """
+    # Column pairs, not one broadcast clip: numpy's SIMD and scalar clip loops disagree on the
+    # sign of a clipped -0.0, and this is the form the boxes were always computed in.
     out = np.asarray(boxes, dtype=np.float32).copy()
     left, top = params.pad
     gx, gy = params.gain
@@ -217,28 +352,36 @@ def decode_yolo_raw(
     _check_thresholds(conf, iou)
     if output.ndim != 3 or output.shape[1] < 5:
         raise ValueError(f"raw YOLO output must be (B, 4 + nc, A) with nc >= 1, got {output.shape}")
+    out = np.asarray(output, dtype=np.float32)
+    # The whole batch at once, then NMS image by image: after a network run every numpy call
+    # starts cold (~10 us each), so the count of calls, not their size, is what costs here.
+    # A row-wise max finds each anchor's best score; argmax down the columns of the C-order
+    # (nc, A) scores is a strided reduction many times slower, so it runs only on the gathered
+    # candidates above conf. Same picks: argmax's first maximum, and NaN rows fail `> conf`.
+    top = out[:, 4:].max(1)  # (B, A)
+    img, anchor = np.nonzero(top > conf)  # by image, then anchor: the old per-image order
+    cand = out[img, :, anchor]  # (n, 4 + nc)
+    best = cand[:, 4:].argmax(1)
+    score = top[img, anchor]
+    if classes is not None:
+        sel = np.isin(best, np.asarray(list(classes)))
+        img, cand, best, score = img[sel], cand[sel], best[sel], score[sel]
+    dets = np.empty((len(img), 6), dtype=np.float32)
+    half = cand[:, 2:4] / 2
+    np.subtract(cand[:, 0:2], half, out=dets[:, 0:2])  # x1 = cx - w / 2, y1 = cy - h / 2
+    np.add(cand[:, 0:2], half, out=dets[:, 2:4])
+    dets[:, 4] = score
+    dets[:, 5] = best
+    bounds = np.searchsorted(img, np.arange(out.shape[0] + 1)).tolist()
     results = []
-    for pred in np.asarray(output, dtype=np.float32):  # (4 + nc, A)
-        cls_scores = pred[4:]
-        best = cls_scores.argmax(0)
-        score = cls_scores[best, np.arange(pred.shape[1])]
-        keep = score > conf
-        if classes is not None:
-            keep &= np.isin(best, np.asarray(list(classes)))
-        idx = np.flatnonzero(keep)
-        if len(idx) > max_nms:
-            idx = idx[np.argsort(-score[idx], kind="stable")[:max_nms]]
-        cx, cy, w, h = pred[0, idx], pred[1, idx], pred[2, idx], pred[3, idx]
-        dets = np.empty((len(idx), 6), dtype=np.float32)
-        dets[:, 0] = cx - w / 2
-        dets[:, 1] = cy - h / 2
-        dets[:, 2] = cx + w / 2
-        dets[:, 3] = cy + h / 2
-        dets[:, 4] = score[idx]
-        dets[:, 5] = best[idx]
-        cls_for_nms = np.zeros(len(idx), dtype=np.int64) if agnostic else best[idx]
-        kept = nms_class_aware(dets[:, :4], dets[:, 4], cls_for_nms, iou)[:max_det]
-        results.append(dets[kept])
+    for lo, hi in itertools.pairwise(bounds):
+        d, cls = dets[lo:hi], best[lo:hi]
+        if hi - lo > max_nms:
+            order = np.argsort(-d[:, 4], kind="stable")[:max_nms]
+            d, cls = d[order], cls[order]
+        cls_for_nms = np.zeros(len(d), dtype=np.int64) if agnostic else cls
+        kept = nms_class_aware(d[:, :4], d[:, 4], cls_for_nms, iou)[:max_det]
+        results.append(d[kept])
     return results
 
 
