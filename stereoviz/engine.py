@@ -259,7 +259,9 @@ class FrameProcessor:
         if stereo_problems(stereo)[0] is not None:
             return FrameDetections([], [], 0.0)
         left_rgb, right_rgb = stereo.left.data, stereo.right.data
-        if left_rgb.ndim == 2:  # mono/IR: the detector wants three channels
+        # Mono/IR: a detector that takes only three channels gets copies; ours reads mono
+        # directly (the same detections, without copying every pixel three times).
+        if left_rgb.ndim == 2 and not getattr(self.detector, "accepts_mono", False):
             left_rgb = np.repeat(left_rgb[..., None], 3, axis=2)
             right_rgb = np.repeat(right_rgb[..., None], 3, axis=2)
         if self.left_only:

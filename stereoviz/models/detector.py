@@ -140,9 +140,13 @@ class Detector:
     ``benchmarks/bench_detector.py`` measures why). ``imgsz`` (int or (h, w)) overrides the input
     size of a dynamic-shape export.
 
+    ``accepts_mono``: (H, W) images need no conversion to RGB first (callers may pass them).
+
     Attributes: ``names`` {id: name}, ``input_size`` (h, w), ``batch`` (int or ``"dynamic"``),
     ``task``, ``end2end``, ``stride``, ``dynamic_shape`` (input h/w free), ``metadata`` (parsed).
     """
+
+    accepts_mono = True
 
     def __init__(
         self,

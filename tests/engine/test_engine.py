@@ -183,3 +183,29 @@ def test_timeline_without_history_keeps_only_the_current_layers() -> None:
     full.layers_at(3)  # replayed from history
     with pytest.raises(IndexError, match="kept without history"):
         flat.layers_at(3)
+
+
+@pytest.mark.parametrize("accepts_mono", [False, True])
+def test_mono_frames_reach_a_mono_detector_uncopied(accepts_mono: bool) -> None:
+    seen: list[tuple[int, ...]] = []
+
+    class Spy(ListDetector):
+        def detect_pair(self, l_img, r_img):  # noqa: ANN001, ANN201
+            seen.extend([l_img.shape, r_img.shape])
+            if accepts_mono:
+                assert l_img is grey  # the frame's own array, no copy
+            else:
+                assert np.array_equal(l_img, np.repeat(grey[..., None], 3, axis=2))
+            return super().detect_pair(l_img, r_img)
+
+    Spy.accepts_mono = accepts_mono
+    proc = _processor()
+    proc.detector = Spy(proc.detector.left, proc.detector.right)
+    frame = _frame()
+    grey = np.arange(480 * 640, dtype=np.uint32).reshape(480, 640).astype(np.uint8)
+    left = ImageFrame(T0, "camera_left_optical", "mono8", grey)
+    right = ImageFrame(T0, "camera_right_optical", "mono8", grey.copy())
+    stereo = StereoPair(T0, left, right, frame.stereo.left_info, frame.stereo.right_info)
+    dets = proc.detect(SensorFrame(T0, stereo, frame.lidar, None))
+    assert seen == ([(480, 640)] * 2 if accepts_mono else [(480, 640, 3)] * 2)
+    assert [d.class_name for d in dets.left] == ["bottle"]
