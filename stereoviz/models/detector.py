@@ -136,9 +136,10 @@ class Detector:
     onnxruntime intra-op threads (default: all usable cores). ``mode`` says how
     :meth:`detect_pair` runs the two images: ``batched`` (one run of batch 2; needs a dynamic or
     2-image batch), ``sequential`` (two runs), ``parallel`` (two sessions running at once, each
-    with half the threads) or ``auto`` (batched where the model allows it, else sequential:
-    ``benchmarks/bench_detector.py`` measures why). ``imgsz`` (int or (h, w)) overrides the input
-    size of a dynamic-shape export.
+    with half the threads) or ``auto`` (parallel with two threads or more and a dynamic batch or
+    a batch of 1, else batched where the model allows it, else sequential:
+    ``benchmarks/bench_detector.py`` measures why). ``imgsz`` (int or (h, w)) overrides the
+    input size of a dynamic-shape export.
 
     ``accepts_mono``: (H, W) images need no conversion to RGB first (callers may pass them).
 
@@ -358,6 +359,12 @@ class Detector:
                 f"has batch {self.batch}; use 'sequential' or 'parallel'"
             )
         if mode == "auto":
+            # Two sessions of half the threads each beat one run of batch 2 on few cores: on
+            # the 2-core reference machine 22 against 30 ms per pair (bench_detector.py), and
+            # `stereoviz process` 30 against 24 pairs/s; one thread cannot run two at once, and
+            # a fixed batch of 2 would pad every single image to two.
+            if self.threads >= 2 and self.batch in ("dynamic", 1):
+                return "parallel"
             return "batched" if two else "sequential"
         return mode
 

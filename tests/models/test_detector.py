@@ -56,7 +56,8 @@ def test_reads_ultralytics_metadata(tmp_path: Path):
     assert det.names == names
     assert det.input_size == (96, 128)
     assert det.batch == 1 and det.task == "detect" and det.end2end is False
-    assert det.stride == 32 and det.mode == "sequential"  # batch 1: no batched run possible
+    assert det.stride == 32 and det.mode == ("parallel" if det.threads >= 2 else "sequential")
+    assert Detector(path, threads=1).mode == "sequential"  # batch 1: no batched run possible
     assert det.metadata["author"] == "Ultralytics"
 
 
@@ -128,8 +129,10 @@ def test_float16_input_export(tmp_path: Path):
     assert d.box == (22.0, 14.0, 42.0, 34.0)
 
 
-def test_auto_mode_batches_a_dynamic_batch(colour_onnx: Path):
-    assert Detector(colour_onnx).mode == "batched"
+def test_auto_mode_runs_two_sessions_on_two_threads_else_batches(colour_onnx: Path):
+    two = Detector(colour_onnx, threads=2)
+    assert two.mode == "parallel" and len(two._sessions) == 2
+    assert Detector(colour_onnx, threads=1).mode == "batched"  # one thread: one run of two
 
 
 def test_static_batch_one_refuses_batched_mode(tmp_path: Path):
@@ -138,7 +141,8 @@ def test_static_batch_one_refuses_batched_mode(tmp_path: Path):
     )
     with pytest.raises(ConfigError, match=r"mode 'batched' needs a dynamic batch.*batch 1"):
         Detector(path, mode="batched")
-    det = Detector(path)
+    assert Detector(path, threads=2).mode == "parallel"
+    det = Detector(path, threads=1)
     assert det.batch == 1 and det.mode == "sequential"
     left, right = det.detect_pair(solid(48, 64, (255, 0, 0)), solid(48, 64, (0, 255, 0)))
     assert left[0].class_name == "person" and right[0].class_name == "car"
@@ -148,8 +152,8 @@ def test_static_batch_two_pads_a_single_image(tmp_path: Path):
     path = om.colour_model(
         tmp_path / "b2.onnx", ANCHORS, WEIGHTS, batch=2, metadata=om.ultralytics_metadata(batch=2)
     )
-    det = Detector(path)
-    assert det.batch == 2 and det.mode == "batched"
+    det = Detector(path, threads=2)
+    assert det.batch == 2 and det.mode == "batched"  # two sessions would pad each image to 2
     (d, _) = det.detect(solid(48, 64, (255, 0, 0)))
     assert d.score == pytest.approx(0.9 * (0.75 + 0.25 * GREY), rel=1e-5)
     three = det.detect_images([solid(48, 64, (255, 0, 0))] * 2 + [solid(48, 64, (0, 255, 0))])
