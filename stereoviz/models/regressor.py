@@ -26,7 +26,15 @@ Models are saved in XGBoost's own JSON format; our metadata (kind, feature defin
 degree, target, the rig fitted for, date, sample count, last cross-validation) is a JSON string
 in the Booster attribute ``stereoviz``. Saving is atomic (a temporary file beside the target,
 renamed into place); :func:`save_models` writes a depth + size pair so that both land or neither
-does. Inference is one ``inplace_predict`` call per frame on one thread.
+does. Inference per frame walks the trees in numpy (:mod:`stereoviz.models.trees`, compiled
+once per booster, bit-identical to XGBoost's CPU predictor and checked against it at compile
+time): for a frame's 3 objects a call to the shipped models costs 3-5x less than
+``inplace_predict``, whose cost at this size is mostly fixed per-call overhead (depth 79 vs
+252 µs, size 76 vs 390 µs on a loaded 2-core machine); batches of more than
+``COMPILED_MAX_ROWS`` rows (calibration tables) stay with XGBoost, faster there. Models the
+compiler does not cover (another booster, categorical splits, vector leaves, a link function)
+keep ``inplace_predict`` on one thread; :attr:`~_BoostedModel.predictor` says which path a
+model takes.
 """
 
 from __future__ import annotations
@@ -46,6 +54,7 @@ import numpy as np
 import xgboost as xgb
 
 from stereoviz.errors import ConfigError, ModelError
+from stereoviz.models.trees import CompiledTrees, compile_booster
 from stereoviz.pipeline.stereo import StereoRig, polynomial_features
 
 __all__ = [
@@ -74,6 +83,10 @@ DEFAULT_PARAMS: dict[str, Any] = {
     # default threads on a loaded 2-core machine).
     "nthread": 1,
 }
+# Up to this many rows (objects) the compiled trees beat inplace_predict; beyond, XGBoost's
+# C++ walk wins (shipped models, one thread: 3 rows 31 vs 122 µs depth, 43 vs 311 µs size;
+# 30 rows 140 vs 370, 455 vs 458 µs; 100 rows 745 vs 479, 1663 vs 904 µs). Same bits either way.
+COMPILED_MAX_ROWS = 32
 # 200 rounds at eta 0.1 score as 400 at 0.05 (MAE within 1 mm on the synthetic rig above) and
 # predict ~35 % faster: each round is one tree to walk per object and target.
 DEFAULT_ROUNDS = 200
@@ -157,6 +170,8 @@ class _BoostedModel:
         self.metadata: dict[str, Any] = {}
         self.last_cv: CrossValidation | None = None
         self.path: Path | None = None  # where it was loaded from, for messages
+        # (booster, its compiled trees or None, why): compiled on first use per booster.
+        self._compiled: tuple[xgb.Booster, CompiledTrees | None, str] | None = None
 
     # -- to be provided per model ---------------------------------------------------------
 
@@ -188,14 +203,34 @@ class _BoostedModel:
         booster.set_param({"nthread": 1})
         return booster
 
-    def _predict_with(self, booster: xgb.Booster, inputs: tuple[np.ndarray, ...]) -> np.ndarray:
+    def _compile(self, booster: xgb.Booster) -> tuple[xgb.Booster, CompiledTrees | None, str]:
+        """``(booster, its numpy form or None, why)``, compiled once per booster."""
+        if self._compiled is None or self._compiled[0] is not booster:
+            self._compiled = (booster, *compile_booster(booster))
+        return self._compiled
+
+    @property
+    def predictor(self) -> str:
+        """How :meth:`predict` evaluates the trees: ``"numpy"`` (compiled, bit-identical to
+        XGBoost) or ``"xgboost: <why not compiled>"``."""
+        return self._compile(self._require())[2]
+
+    def _predict_with(
+        self, booster: xgb.Booster, inputs: tuple[np.ndarray, ...], *, compiled: bool = True
+    ) -> np.ndarray:
+        """Decoded predictions of ``booster``: compiled trees for a frame's few rows,
+        ``inplace_predict`` for more than :data:`COMPILED_MAX_ROWS` or with ``compiled=False``
+        (cross-validation folds: a booster predicted once is not worth compiling)."""
         x = self._features(inputs)
         if len(x) == 0:  # XGBoost rejects empty input; an empty frame is common
             shape = (0,) if len(self.target_names) == 1 else (0, len(self.target_names))
             return self._decode(inputs, np.zeros(shape))
-        raw = booster.inplace_predict(
-            np.ascontiguousarray(x, dtype=np.float32), validate_features=False
-        )
+        x32 = np.ascontiguousarray(x, dtype=np.float32)
+        trees = self._compile(booster)[1] if compiled and len(x) <= COMPILED_MAX_ROWS else None
+        if trees is not None and x32.shape[1] == trees.num_feature:
+            raw = trees.predict(x32)
+        else:  # a large batch, or another column count (XGBoost reports it as it always has)
+            raw = booster.inplace_predict(x32, validate_features=False)
         return self._decode(inputs, np.asarray(raw, dtype=np.float64))
 
     def _require(self) -> xgb.Booster:
@@ -230,9 +265,8 @@ class _BoostedModel:
         for test in folds:
             train = np.setdiff1d(order, test, assume_unique=True)
             booster = self._train(tuple(a[train] for a in inputs), truth[train])
-            pred = self._predict_with(booster, tuple(a[test] for a in inputs)).reshape(
-                len(test), -1
-            )
+            held_out = tuple(a[test] for a in inputs)
+            pred = self._predict_with(booster, held_out, compiled=False).reshape(len(test), -1)
             err = pred - truth2[test]
             # NaN predictions (invalid inputs) are excluded, as they are from estimates.
             maes.append(np.nanmean(np.abs(err), axis=0))
@@ -299,6 +333,7 @@ class _BoostedModel:
         model.booster = booster
         model.metadata = meta
         model.path = path
+        model._compile(booster)  # at load, not in the first frame
         if rig is not None:
             model.check_rig(rig, rtol=rtol, source=str(path))
         return model

@@ -86,6 +86,57 @@ def surface_point_count(cylinder: Cylinder, spacing: float = DEFAULT_SPACING_M) 
     return n_around * n_rings + int(per_ring.sum())
 
 
+def _check(cylinder: Cylinder, spacing: float) -> None:
+    if not spacing > 0:
+        raise ValueError(f"spacing: expected > 0 metres, got {spacing}")
+    if not (cylinder.radius > 0 and cylinder.height > 0):
+        raise ValueError(
+            f"cylinder {cylinder.label!r}: expected radius and height > 0, got "
+            f"{cylinder.radius}, {cylinder.height}"
+        )
+
+
+def _write_surface(
+    cylinder: Cylinder, layout: tuple[int, int, np.ndarray], out: np.ndarray
+) -> None:
+    """Fill ``out`` ((count, 3) float32, count from ``layout``) with the cylinder's points.
+
+    Coordinates are computed in float64 and rounded to float32 on assignment, the same
+    rounding as ``astype(np.float32)``; writing straight into the caller's buffer saves the
+    float64 temporaries, a concatenation and a cast per cylinder."""
+    r, h = float(cylinder.radius), float(cylinder.height)
+    cx, cy, cz = (float(v) for v in np.asarray(cylinder.center).reshape(3))
+    n_around, n_rings, per_ring = layout
+
+    theta = np.arange(n_around) * (2 * np.pi / n_around)
+    side = out[: n_rings * n_around].reshape(n_rings, n_around, 3)
+    side[:, :, 0] = cx + r * np.cos(theta)  # the same ring at every height
+    side[:, :, 1] = cy + r * np.sin(theta)
+    side[:, :, 2] = (cz + _linspace(h, n_rings))[:, None]
+
+    # Cap rings flattened: ring id per point, and the point's index within its ring.
+    total = int(per_ring.sum())
+    ring = np.repeat(np.arange(len(per_ring)), per_ring)
+    starts = np.cumsum(per_ring) - per_ring
+    within = np.arange(total) - starts[ring]
+    rho = ring * (r / len(per_ring))
+    phi = within * (2 * np.pi / per_ring[ring])
+    cap = out[n_rings * n_around :]
+    cap[:, 0] = cx + rho * np.cos(phi)
+    cap[:, 1] = cy + rho * np.sin(phi)
+    cap[:, 2] = cz + h
+
+
+def _linspace(stop: float, num: int) -> np.ndarray:
+    """``np.linspace(0.0, stop, num)`` value for value (its formula: ``arange * step``, the
+    last value ``stop`` exactly), without its argument handling."""
+    z = np.arange(num, dtype=np.float64)
+    step = stop / (num - 1)
+    z = z * step if step != 0 else z / (num - 1) * stop  # linspace's underflow branch
+    z[-1] = stop
+    return z
+
+
 def sample_cylinder_surface(cylinder: Cylinder, spacing: float = DEFAULT_SPACING_M) -> np.ndarray:
     """Points on the side and the top cap of a cylinder, about ``spacing`` metres apart.
 
@@ -95,36 +146,11 @@ def sample_cylinder_surface(cylinder: Cylinder, spacing: float = DEFAULT_SPACING
     centre point) with ``ceil(2 pi r_k / spacing)`` points each; the cap's rim is the side's top
     ring. Returns (N, 3) float32 metres in ``cylinder.frame_id`` (computed in float64).
     """
-    if not spacing > 0:
-        raise ValueError(f"spacing: expected > 0 metres, got {spacing}")
-    if not (cylinder.radius > 0 and cylinder.height > 0):
-        raise ValueError(
-            f"cylinder {cylinder.label!r}: expected radius and height > 0, got "
-            f"{cylinder.radius}, {cylinder.height}"
-        )
-    r, h = float(cylinder.radius), float(cylinder.height)
-    cx, cy, cz = (float(v) for v in np.asarray(cylinder.center).reshape(3))
-    n_around, n_rings, per_ring = _layout(r, h, spacing)
-
-    theta = np.arange(n_around) * (2 * np.pi / n_around)
-    z = np.linspace(0.0, h, n_rings)
-    side = np.empty((n_rings, n_around, 3))
-    side[:, :, 0] = cx + r * np.cos(theta)[None, :]
-    side[:, :, 1] = cy + r * np.sin(theta)[None, :]
-    side[:, :, 2] = cz + z[:, None]
-
-    # Cap rings flattened: ring id per point, and the point's index within its ring.
-    total = int(per_ring.sum())
-    ring = np.repeat(np.arange(len(per_ring)), per_ring)
-    starts = np.cumsum(per_ring) - per_ring
-    within = np.arange(total) - starts[ring]
-    rho = ring * (r / len(per_ring))
-    phi = within * (2 * np.pi / per_ring[ring])
-    cap = np.empty((total, 3))
-    cap[:, 0] = cx + rho * np.cos(phi)
-    cap[:, 1] = cy + rho * np.sin(phi)
-    cap[:, 2] = cz + h
-    return np.concatenate([side.reshape(-1, 3), cap]).astype(np.float32)
+    _check(cylinder, spacing)
+    layout = _layout(float(cylinder.radius), float(cylinder.height), spacing)
+    out = np.empty((layout[0] * layout[1] + int(layout[2].sum()), 3), dtype=np.float32)
+    _write_surface(cylinder, layout, out)
+    return out
 
 
 def sample_cylinders(
@@ -134,11 +160,19 @@ def sample_cylinders(
 
     Returns ``points`` (N, 3) float32 and ``index`` (N,) int32, the position in ``cylinders``
     of the cylinder each point belongs to (to colour or label them). Empty input gives (0, 3)
-    and (0,).
+    and (0,). The same points as concatenating :func:`sample_cylinder_surface` of each.
     """
     if not cylinders:
         return np.zeros((0, 3), dtype=np.float32), np.zeros(0, dtype=np.int32)
-    clouds = [sample_cylinder_surface(c, spacing) for c in cylinders]
-    counts = [len(c) for c in clouds]
-    index = np.repeat(np.arange(len(clouds), dtype=np.int32), counts)
-    return np.concatenate(clouds), index
+    layouts = []
+    for c in cylinders:
+        _check(c, spacing)
+        layouts.append(_layout(float(c.radius), float(c.height), spacing))
+    counts = [a * r + int(cap.sum()) for a, r, cap in layouts]
+    points = np.empty((sum(counts), 3), dtype=np.float32)
+    start = 0
+    for c, layout, n in zip(cylinders, layouts, counts, strict=True):
+        _write_surface(c, layout, points[start : start + n])
+        start += n
+    index = np.repeat(np.arange(len(cylinders), dtype=np.int32), counts)
+    return points, index

@@ -12,7 +12,7 @@ import pytest
 import xgboost as xgb
 
 from stereoviz.errors import ConfigError, ModelError
-from stereoviz.models.regressor import DepthModel, ModelWarning, SizeModel
+from stereoviz.models.regressor import COMPILED_MAX_ROWS, DepthModel, ModelWarning, SizeModel
 from stereoviz.pipeline.stereo import StereoRig
 
 RIG = StereoRig(fx=500.0, fy=500.0, cx=320.0, cy=240.0, baseline_m=0.2, width=640, height=480)
@@ -180,3 +180,75 @@ def test_load_errors(tmp_path, depth_model, size_model):
         DepthModel.load(size_path)
     with pytest.raises(ConfigError, match=r"model.ubj: expected a .json model file name"):
         depth_model.save(tmp_path / "model.ubj")
+
+
+# --------------------------------------------------------------------------------------------
+# Inference path: compiled trees, XGBoost for what they do not cover
+# --------------------------------------------------------------------------------------------
+
+
+def _xgboost_only(model, *inputs):
+    """The model's predictions through ``inplace_predict`` (the path before compiled trees)."""
+    cols = tuple(np.asarray(a, dtype=np.float64).reshape(-1) for a in inputs)
+    return model._predict_with(model.booster, cols, compiled=False)
+
+
+def test_fitted_models_predict_through_compiled_trees_bit_identically(depth_model, size_model):
+    assert depth_model.predictor == "numpy" and size_model.predictor == "numpy"
+    rng = np.random.default_rng(5)
+    d = rng.uniform(-5, 250, 3000)
+    d[::17] = np.nan
+    # Frame-sized batches (compiled trees) against one XGBoost call over all rows.
+    batches = np.array_split(np.arange(3000), 150)
+    got = np.concatenate([depth_model.predict(d[b]) for b in batches])
+    np.testing.assert_array_equal(got, _xgboost_only(depth_model, d))
+    z, wpx, hpx, _, _ = size_data(3000, seed=9)
+    wpx[::13] = np.nan
+    ref = _xgboost_only(size_model, z, wpx, hpx)
+    got = np.concatenate([np.stack(size_model.predict(z[b], wpx[b], hpx[b]), 1) for b in batches])
+    np.testing.assert_array_equal(got, ref)
+
+
+def test_small_batches_use_compiled_trees_large_ones_xgboost(depth_model, monkeypatch):
+    calls = []
+    real = depth_model.booster.inplace_predict
+
+    def counted(*args, **kwargs):
+        calls.append(len(args[0]))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(depth_model.booster, "inplace_predict", counted)
+    d = np.linspace(5, 150, COMPILED_MAX_ROWS + 1)
+    small = depth_model.predict(d[:-1])
+    assert calls == []  # compiled
+    large = depth_model.predict(d)
+    assert calls == [COMPILED_MAX_ROWS + 1]
+    np.testing.assert_array_equal(small, large[:-1])
+
+
+def test_loading_compiles_once_per_booster(tmp_path, depth_model):
+    loaded = DepthModel.load(depth_model.save(tmp_path / "depth.json"))
+    compiled = loaded._compiled
+    assert compiled is not None and compiled[0] is loaded.booster and compiled[2] == "numpy"
+    loaded.predict([10.0, 20.0])
+    assert loaded._compiled is compiled  # not recompiled per call
+    loaded.booster = depth_model.booster  # a new booster gets its own compile
+    loaded.predict([10.0])
+    assert loaded._compiled is not None and loaded._compiled[0] is depth_model.booster
+
+
+def test_models_the_compiler_does_not_cover_keep_xgboost(depth_data):
+    d, z = (a[:600] for a in depth_data)
+    dart = DepthModel(RIG, params={"booster": "dart", "rate_drop": 0.2}, num_rounds=15).fit(d, z)
+    assert dart.predictor == "xgboost: booster 'dart' (only 'gbtree' is compiled)"
+    np.testing.assert_array_equal(dart.predict(d[:50]), _xgboost_only(dart, d[:50]))
+    zs, wpx, hpx, w, h = size_data(600, seed=3)
+    vector = SizeModel(RIG, params={"multi_strategy": "multi_output_tree"}, num_rounds=15)
+    vector.fit(zs, wpx, hpx, w, h)
+    assert vector.predictor.startswith("xgboost: vector-leaf trees")
+    head = tuple(a[:40] for a in (zs, wpx, hpx))
+    pw, ph = vector.predict(*head)
+    np.testing.assert_array_equal(np.stack([pw, ph], 1), _xgboost_only(vector, *head))
+    assert np.mean(np.abs(pw - w[:40])) < 0.05  # still a working model
+    with pytest.raises(ModelError, match="not fitted or loaded yet"):
+        _ = DepthModel(RIG).predictor
