@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any
+from typing import IO, Any, cast
 
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
@@ -138,6 +138,7 @@ class RecordingWriter:
         self._schemas: dict[str, int] = {}
         self._schema_data: dict[str, bytes] = {}
         self._encoders: dict[str, MessageEncoder] = {}
+        self._names: dict[str, str] = {}  # schema name as given -> pkg/msg/Type
         self._channels: dict[str, tuple[int, str]] = {}
         self._sequence: dict[int, int] = {}
         self._closed = False
@@ -198,10 +199,13 @@ class RecordingWriter:
         self._check_open()
         if not isinstance(topic, str) or not topic:
             raise RecordingError(f"{self.path}: expected a non-empty topic name, found {topic!r}")
-        try:
-            name = normalize_type_name(schema_name)
-        except RecordingError as err:
-            raise RecordingError(f"{self.path}: topic {topic!r}: {err}") from None
+        name = self._names.get(schema_name)
+        if name is None:
+            try:
+                name = normalize_type_name(schema_name)
+            except RecordingError as err:
+                raise RecordingError(f"{self.path}: topic {topic!r}: {err}") from None
+            self._names[schema_name] = name
         publish = log_time_ns if publish_time_ns is None else publish_time_ns
         for what, value in (("log time", log_time_ns), ("publish time", publish)):
             if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 1 << 64:
@@ -210,7 +214,9 @@ class RecordingWriter:
                     f"[0, 2**64), found {value!r}"
                 )
         encoder = self._encoder(topic, name)
-        data = encoder.encode(message, where=f"{self.path}: topic {topic!r}")
+        # The encoder's own buffer, not a bytes copy of it: mcap writes ``data`` into the chunk
+        # buffer at once (``BytesIO.write`` takes any bytes-like) and keeps no reference.
+        data = cast(bytes, encoder.encode_buffer(message, where=f"{self.path}: topic {topic!r}"))
         channel_id = self._channel_id(topic, name)
         sequence = self._sequence[channel_id]
         self._sequence[channel_id] = (sequence + 1) & 0xFFFFFFFF

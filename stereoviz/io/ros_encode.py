@@ -91,13 +91,29 @@ def header(stamp_ns: int, frame_id: str) -> Message:
     return {"stamp": stamp_to_time(stamp_ns), "frame_id": frame_id}
 
 
+# Element types whose float() is the value np.asarray(..., dtype=float64) gives (exact widening
+# or the same round-to-nearest), so tuples of them skip numpy: a Marker has three such vectors.
+_PLAIN_NUMBERS = frozenset({float, int, np.float64, np.float32})
+
+
+def _components(v: Any, n: int) -> list[float]:
+    """``n`` floats of a vector given as a tuple/list of numbers or any array-like of size n."""
+    t = type(v)
+    if (t is tuple or t is list) and len(v) == n:
+        if all(type(c) in _PLAIN_NUMBERS for c in v):
+            return [float(c) for c in v]
+    elif t is np.ndarray and v.dtype == np.float64 and v.shape == (n,):
+        return v.tolist()  # type: ignore[no-any-return]
+    return [float(c) for c in np.asarray(v, dtype=np.float64).reshape(n)]
+
+
 def _vector3(v: Any) -> dict[str, float]:
-    x, y, z = (float(c) for c in np.asarray(v, dtype=np.float64).reshape(3))
+    x, y, z = _components(v, 3)
     return {"x": x, "y": y, "z": z}
 
 
 def _quaternion(q: Any) -> dict[str, float]:
-    x, y, z, w = (float(c) for c in np.asarray(q, dtype=np.float64).reshape(4))
+    x, y, z, w = _components(q, 4)
     return {"x": x, "y": y, "z": z, "w": w}
 
 
@@ -349,12 +365,17 @@ def encode_point_cloud(cloud: PointCloud) -> Message:
             raise RecordingError(f"{where}: expected rgb of shape ({n}, 3), found {rgb.shape}")
         names.append("rgb")
         formats.append("<u4")  # the packed bits; declared FLOAT32 below, as PCL does
-    points = np.empty(n, dtype=np.dtype({"names": names, "formats": formats}))
-    points["x"], points["y"], points["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
-    if cloud.intensity is not None:
-        points["intensity"] = intensity
-    if cloud.rgb is not None:
-        points["rgb"] = pack_rgb(rgb)
+    if len(names) == 3:
+        # Packed x, y, z records are the rows of the C-order (N, 3) float32 array: one copy.
+        data = xyz.astype("<f4", copy=False).tobytes()
+    else:
+        points = np.empty(n, dtype=np.dtype({"names": names, "formats": formats}))
+        points["x"], points["y"], points["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+        if cloud.intensity is not None:
+            points["intensity"] = intensity
+        if cloud.rgb is not None:
+            points["rgb"] = pack_rgb(rgb)
+        data = points.tobytes()
     point_step = 4 * len(names)
     return {
         "header": header(cloud.stamp_ns, cloud.frame_id),
@@ -367,7 +388,7 @@ def encode_point_cloud(cloud: PointCloud) -> Message:
         "is_bigendian": False,
         "point_step": point_step,
         "row_step": point_step * n,
-        "data": points.tobytes(),
+        "data": data,
         "is_dense": bool(np.isfinite(xyz).all()),
     }
 
@@ -427,8 +448,9 @@ def encode_occupancy_grid(
             f"occupancy grid in frame {frame_id!r}: expected a 2-D integer array, found "
             f"{grid.dtype} of shape {grid.shape}"
         )
-    bad = (grid != -1) & ((grid < 0) | (grid > 100))
-    if bad.any():
+    # Integers in [-1, 100] are exactly the valid costs: two reductions instead of five masks.
+    if grid.size and not (int(grid.min()) >= -1 and int(grid.max()) <= 100):
+        bad = (grid != -1) & ((grid < 0) | (grid > 100))
         r, c = (int(i) for i in np.argwhere(bad)[0])
         raise RecordingError(
             f"occupancy grid in frame {frame_id!r}: expected values in 0..100 or -1, found "

@@ -224,6 +224,55 @@ def test_point_cloud_layout_and_packed_rgb():
     assert (plain["point_step"], plain["is_dense"], len(plain["data"])) == (12, True, 12)
 
 
+@pytest.mark.parametrize(
+    "xyz",
+    [
+        np.array([[1.0, -2.5, 3.0], [np.nan, np.inf, -0.0]], np.float32),
+        np.arange(30, dtype=np.float64).reshape(10, 3) / 7.0,  # converted to float32
+        np.arange(60, dtype=np.float32).reshape(10, 6)[:, ::2],  # not contiguous
+        np.zeros((0, 3), np.float32),
+    ],
+)
+def test_point_cloud_xyz_payload_is_the_packed_records(xyz):
+    # The x, y, z-only payload is copied from the array at once; these are the bytes of the
+    # record array the general path builds.
+    msg = enc.encode_point_cloud(PointCloud(T, "b", xyz))
+    records = np.empty(len(xyz), dtype=np.dtype({"names": list("xyz"), "formats": ["<f4"] * 3}))
+    records["x"], records["y"], records["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    assert isinstance(msg["data"], bytes) and msg["data"] == records.tobytes()
+    assert msg["row_step"] == len(msg["data"]) == 12 * len(xyz)
+
+
+@pytest.mark.parametrize(
+    "v",
+    [
+        (1.0, -2.0, 0.1),
+        [1, 2, 2**60 + 1],  # ints: rounded to float64 as numpy rounds them
+        (np.float32(0.1), np.float64(1e300), -0.0),
+        np.array([0.1, 0.2, 0.3]),
+        np.array([1, 2, 3], np.int32),
+        np.array([[0.5, 1.5, 2.5]]),  # any shape of size 3
+        (True, 2.0, 3.0),
+        ("1.5", 2.0, 3.0),  # numpy parses numeric strings: still the numpy path
+    ],
+)
+def test_vectors_have_the_values_numpy_gives(v):
+    expected = [float(c) for c in np.asarray(v, dtype=np.float64).reshape(3)]
+    got = enc._vector3(v)
+    assert list(got.values()) == expected
+    assert all(type(c) is float for c in got.values())
+    assert [math.copysign(1.0, c) for c in got.values()] == [
+        math.copysign(1.0, c) for c in expected
+    ]
+
+
+def test_vector_of_the_wrong_size_fails_as_numpy_does():
+    with pytest.raises(ValueError, match=r"cannot reshape array of size 2 into shape \(3,\)"):
+        enc._vector3((1.0, 2.0))
+    with pytest.raises(ValueError, match=r"cannot reshape array of size 3 into shape \(4,\)"):
+        enc._quaternion([0.0, 0.0, 1.0])
+
+
 def test_point_cloud_shape_errors():
     with pytest.raises(
         RecordingError,
@@ -276,6 +325,12 @@ def test_tf_and_odometry():
 # --------------------------------------------------------------------------------------------
 
 
+def test_occupancy_grid_limits_and_empty_grids():
+    for grid in (np.array([[-1, 100, 0]], np.int64), np.zeros((0, 0), np.int8)):
+        msg = enc.encode_occupancy_grid(grid, 0.05, (0, 0, 0), T)
+        assert msg["data"].dtype == np.int8 and msg["data"].tolist() == grid.ravel().tolist()
+
+
 def test_occupancy_grid():
     grid = np.array([[0, 100, -1], [50, 0, 0]], np.int16)
     msg = enc.encode_occupancy_grid(grid, 0.05, (1.0, -2.0, math.pi / 2), T, "map")
@@ -305,6 +360,16 @@ def test_occupancy_grid():
         (np.zeros((2, 2)), 0.05, r"expected a 2-D integer array, found float64 of shape \(2, 2\)"),
         (np.zeros(4, np.int8), 0.05, r"expected a 2-D integer array, found int8 of shape \(4,\)"),
         (np.zeros((2, 2), np.int8), 0.0, r"expected resolution > 0, found 0\.0"),
+        (
+            np.array([[7, 100], [2**63, 0]], np.uint64),
+            0.05,
+            r"expected values in 0\.\.100 or -1, found 9223372036854775808 at row 1, column 0",
+        ),
+        (
+            np.array([[-1, -128], [127, 0]], np.int8),
+            0.05,
+            r"expected values in 0\.\.100 or -1, found -128 at row 0, column 1",
+        ),
     ],
 )
 def test_occupancy_grid_errors(grid, resolution, match):

@@ -326,6 +326,18 @@ def test_short_schema_names_are_stored_as_pkg_msg_type(tmp_path):
     assert isinstance(schema, Schema) and schema.name == "sensor_msgs/msg/LaserScan"
 
 
+def test_both_spellings_share_a_topic_and_bad_names_fail_every_time(tmp_path):
+    # Normalised names are cached per spelling; a name that fails is not cached.
+    msg = enc.encode_laser_scan(SCAN)
+    with RecordingWriter(tmp_path / "rec.mcap") as writer:
+        writer.write("/scan", "sensor_msgs/LaserScan", msg, T0)
+        writer.write("/scan", "sensor_msgs/msg/LaserScan", msg, T0 + 1)
+        for _ in range(2):
+            with pytest.raises(RecordingError, match=r"message type name 'Thing': expected"):
+                writer.write("/x", "Thing", {}, T0)
+        assert writer.topics == {"/scan": enc.LASER_SCAN} and writer.message_count == 2
+
+
 def test_write_value_dispatch_and_default_log_times(tmp_path):
     path = tmp_path / "values.mcap"
     late_scan = LaserScan(**{**SCAN.__dict__, "stamp_ns": T0 + 77})
