@@ -23,7 +23,10 @@ the line ``detector:`` says "no shipped detector" and a stand-in returns the rec
 boxes (``/ground_truth/{left,right}/boxes``, matched to each image by a pixel fingerprint), so
 that everything outside the network runs on realistic objects and is measured; the network's own
 cost is what ``bench_detector.py`` measures. "Network" is the detector's own inference time
-(``Detector.timings["inference_ms"]``); its pre- and post-processing count as outside it.
+(``Detector.timings["inference_ms"]``), summed over the run and divided by the pairs like the
+wall time, so "outside the network" is the wall time per pair during which no network ran;
+the detector's pre- and post-processing count as outside it (pipelined, the preprocessing
+runs in the read thread while the network works on the previous pair).
 ``--profile N`` adds the top N functions by own time of one more run under cProfile.
 """
 
@@ -155,7 +158,12 @@ class NetworkTimer:
         self._keep()
         return out
 
-    def __getattr__(self, name: str) -> Any:
+    def detect_prepared(self, prepared: Any) -> tuple[list[Detection], list[Detection]]:
+        out = self.detector.detect_prepared(prepared)
+        self._keep()
+        return out
+
+    def __getattr__(self, name: str) -> Any:  # prepare_pair (untimed: not the network), names
         return getattr(self.detector, name)
 
 
@@ -279,7 +287,9 @@ def one_run(
         "frames": summary.frames,
         "objects": summary.objects,
         "median_ms": dict(summary.stage_ms),
-        "network_ms": statistics.median(detector.inference_ms or [0.0]),
+        # A mean, as the wall time per pair is: "outside" is then the share of the run during
+        # which no network ran (a median would leave the slow calls' excess outside).
+        "network_ms": sum(detector.inference_ms) / max(summary.frames, 1),
         "warnings": sorted({str(w.message)[:200] for w in caught}),
     }
 

@@ -502,7 +502,8 @@ def area_process(ctx: Context, area: Area) -> None:
     runs = next(iter(methods.values()))["runs"] if methods else 0
     area.tables.append(
         f"**Whole runs** (median of {runs} each after a warm-up run; pipelined and sequential runs "
-        "take turns; `outside ms` = ms/pair minus the network's median ms per pair)\n\n"
+        "take turns; `outside ms` = ms/pair minus the network's ms per pair, its total time "
+        "over the run divided by the pairs: the time per pair during which no network ran)\n\n"
         + table(
             "method | mode | pairs | estimates | wall s | CPU s | pairs/s | ms/pair | network ms | "
             "outside ms",

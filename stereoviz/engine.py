@@ -250,25 +250,44 @@ class FrameProcessor:
             self._note_once(notes, f"{link}: {exc}", key=f"{link}: {type(exc).__name__}")
             return None
 
-    def detect(self, frame: Any) -> FrameDetections:
-        """Only the detector's part of :meth:`perceive` for one ``SensorFrame``: no TF, no
-        notes, no shared state, so it may run in another thread, a frame ahead of
-        :meth:`perceive` (which then takes the result as ``detections``)."""
-        stereo = frame.stereo
-        t0 = time.perf_counter()
-        if stereo_problems(stereo)[0] is not None:
-            return FrameDetections([], [], 0.0)
+    def _detector_images(self, stereo: Any) -> tuple[np.ndarray, np.ndarray]:
         left_rgb, right_rgb = stereo.left.data, stereo.right.data
         # Mono/IR: a detector that takes only three channels gets copies; ours reads mono
         # directly (the same detections, without copying every pixel three times).
         if left_rgb.ndim == 2 and not getattr(self.detector, "accepts_mono", False):
             left_rgb = np.repeat(left_rgb[..., None], 3, axis=2)
             right_rgb = np.repeat(right_rgb[..., None], 3, axis=2)
-        if self.left_only:
-            left_dets, right_dets = self.detector.detect(left_rgb), []
+        return left_rgb, right_rgb
+
+    def prepare(self, frame: Any) -> Any:
+        """The detector's preprocessing of a ``SensorFrame``'s pair, when the detector splits
+        it off (``prepare_pair``/``detect_prepared``, as :class:`Detector` does), else None:
+        stateless, so it may run in the read thread, ahead of :meth:`detect` (which then takes
+        the result as ``prepared``)."""
+        prepare_pair = getattr(self.detector, "prepare_pair", None)
+        if self.left_only or prepare_pair is None or stereo_problems(frame.stereo)[0] is not None:
+            return None
+        return prepare_pair(*self._detector_images(frame.stereo))
+
+    def detect(self, frame: Any, prepared: Any = None) -> FrameDetections:
+        """Only the detector's part of :meth:`perceive` for one ``SensorFrame``: no TF, no
+        notes, no shared state, so it may run in another thread, a frame ahead of
+        :meth:`perceive` (which then takes the result as ``detections``). ``prepared``: the
+        frame's :meth:`prepare` result when it already ran (its time counts in ``ms``)."""
+        stereo = frame.stereo
+        t0 = time.perf_counter()
+        if stereo_problems(stereo)[0] is not None:
+            return FrameDetections([], [], 0.0)
+        extra_ms = 0.0
+        if prepared is not None:
+            left_dets, right_dets = self.detector.detect_prepared(prepared)
+            extra_ms = float(getattr(prepared, "preprocess_ms", 0.0))
+        elif self.left_only:
+            left_dets, right_dets = self.detector.detect(self._detector_images(stereo)[0]), []
         else:
-            left_dets, right_dets = self.detector.detect_pair(left_rgb, right_rgb)
-        return FrameDetections(list(left_dets), list(right_dets), (time.perf_counter() - t0) * 1e3)
+            left_dets, right_dets = self.detector.detect_pair(*self._detector_images(stereo))
+        ms = (time.perf_counter() - t0) * 1e3 + extra_ms
+        return FrameDetections(list(left_dets), list(right_dets), ms)
 
     def perceive(self, frame: Any, detections: FrameDetections | None = None) -> Perception:
         """Run the stateless part of the pipeline on one ``SensorFrame``; ``detections``: the

@@ -306,9 +306,10 @@ def process_recording(
 ) -> ProcessSummary:
     """Run the pipeline over a recording and write an annotated MCAP (see the README).
 
-    ``pipelined``: read + decode and detection run in two background threads, a frame or two
-    ahead of the main thread's estimation, costmaps and writing (same output, in the same
-    order; see :mod:`stereoviz.background`); False runs every stage in turn in this thread.
+    ``pipelined``: read + decode (with the detector's preprocessing) and detection run in two
+    background threads, a frame or two ahead of the main thread's estimation, costmaps and
+    writing (same output, in the same order; see :mod:`stereoviz.background`); False runs
+    every stage in turn in this thread.
     """
     from stereoviz.background import background_map
     from stereoviz.io.mcap_reader import Recording
@@ -350,10 +351,11 @@ def process_recording(
                 _copy_inputs(rec, writer, start_ns, end_ns)
             frames = rec.frames(start_ns, end_ns)
             if pipelined:
+                # The detector's preprocessing runs with the reading, so the network starts
+                # on the next pair as soon as it is done with this one.
+                read = background_map(lambda f: (f, processor.prepare(f)), frames, name="read")
                 detected = background_map(
-                    lambda f: (f, processor.detect(f)),
-                    background_map(None, frames, name="read"),
-                    name="detect",
+                    lambda fp: (fp[0], processor.detect(*fp)), read, name="detect"
                 )
             else:
                 detected = ((f, None) for f in frames)

@@ -20,6 +20,7 @@ import threading
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -410,28 +411,53 @@ class Detector:
         self, left_rgb: np.ndarray, right_rgb: np.ndarray
     ) -> tuple[list[Detection], list[Detection]]:
         """Detect in both images of a stereo pair, run as ``mode`` says."""
+        return self.detect_prepared(self._prepare(left_rgb, right_rgb, reuse=True))
+
+    def prepare_pair(self, left_rgb: np.ndarray, right_rgb: np.ndarray) -> PreparedPair:
+        """The preprocessing of :meth:`detect_pair` alone (letterbox, tensors), so that it can
+        run in another thread, ahead of :meth:`detect_prepared` (``stereoviz process`` does it
+        while the network runs on the previous pair). The tensors are new arrays, never this
+        detector's reused buffers, so several prepared pairs may wait at once."""
+        return self._prepare(left_rgb, right_rgb, reuse=False)
+
+    def _prepare(self, left_rgb: np.ndarray, right_rgb: np.ndarray, *, reuse: bool) -> PreparedPair:
+        images = (left_rgb, right_rgb)
         if self.mode == "batched":
-            left, right = self.detect_images([left_rgb, right_rgb])
-            return left, right
+            tensor, params, ms = self._preprocess(images, reuse=reuse)
+            return PreparedPair((tensor,), (params[0], params[1]), _shapes(images), ms)
         # Each image on its own, as two Ultralytics predict calls would see them.
-        pre = [self._preprocess([im], slot=i) for i, im in enumerate((left_rgb, right_rgb))]
-        t1 = time.perf_counter()
-        if self.mode == "parallel" and self._pool is not None:
-            futures = [
-                self._pool.submit(self._infer, s, p[0])
-                for s, p in zip(self._sessions, pre, strict=True)
-            ]
-            raw = [f.result() for f in futures]
-        else:
-            raw = [self._infer(self._sessions[0], p[0]) for p in pre]
-        t2 = time.perf_counter()
-        left, right = (
-            self._postprocess(r, p[1], [im.shape[:2]])[0]
-            for r, p, im in zip(raw, pre, (left_rgb, right_rgb), strict=True)
+        pre = [self._preprocess([im], slot=i, reuse=reuse) for i, im in enumerate(images)]
+        return PreparedPair(
+            (pre[0][0], pre[1][0]),
+            (pre[0][1][0], pre[1][1][0]),
+            _shapes(images),
+            pre[0][2] + pre[1][2],
         )
-        pre_ms = sum(p[2] for p in pre)
+
+    def detect_prepared(self, prepared: PreparedPair) -> tuple[list[Detection], list[Detection]]:
+        """Run the network on a :meth:`prepare_pair` result and decode: the detections of
+        :meth:`detect_pair` on the same images (the same arrays, the same calls)."""
+        t1 = time.perf_counter()
+        if len(prepared.tensors) == 1:  # batched: one run of both
+            raw = self._infer(self._sessions[0], prepared.tensors[0])
+            t2 = time.perf_counter()
+            left, right = self._postprocess(raw, list(prepared.params), list(prepared.shapes))
+        else:
+            if self.mode == "parallel" and self._pool is not None:
+                futures = [
+                    self._pool.submit(self._infer, s, t)
+                    for s, t in zip(self._sessions, prepared.tensors, strict=True)
+                ]
+                raws = [f.result() for f in futures]
+            else:
+                raws = [self._infer(self._sessions[0], t) for t in prepared.tensors]
+            t2 = time.perf_counter()
+            left, right = (
+                self._postprocess(r, [p], [shape])[0]
+                for r, p, shape in zip(raws, prepared.params, prepared.shapes, strict=True)
+            )
         self._timings = {
-            "preprocess_ms": pre_ms,
+            "preprocess_ms": prepared.preprocess_ms,
             "inference_ms": (t2 - t1) * 1e3,
             "postprocess_ms": (time.perf_counter() - t2) * 1e3,
         }
@@ -465,7 +491,7 @@ class Detector:
         return dets
 
     def _preprocess(
-        self, images: Sequence[np.ndarray], slot: int = 0
+        self, images: Sequence[np.ndarray], slot: int = 0, *, reuse: bool = True
     ) -> tuple[np.ndarray, list[dd.Letterbox], float]:
         """Letterbox and stack images: (B, 3, h, w) tensor, their letterboxes, milliseconds.
 
@@ -473,6 +499,7 @@ class Detector:
         own channel count, which gives the RGB conversion's values without copying every pixel.
         The tensor lives in this thread's buffers of ``slot``: the next call with the same slot
         overwrites it, so it must reach onnxruntime first (it does: nothing else keeps it).
+        ``reuse=False``: a new tensor (for :meth:`prepare_pair`).
         """
         t0 = time.perf_counter()
         for im in images:
@@ -484,7 +511,10 @@ class Detector:
             for im in images
         ]
         tensor = dd.letterbox_tensor(
-            images, params, dtype=self._input_dtype, buffers=self._tensor_buffers(slot)
+            images,
+            params,
+            dtype=self._input_dtype,
+            buffers=self._tensor_buffers(slot) if reuse else None,
         )
         return tensor, params, (time.perf_counter() - t0) * 1e3
 
@@ -538,6 +568,23 @@ class Detector:
                 ]
             )
         return result
+
+
+@dataclass(frozen=True)
+class PreparedPair:
+    """A stereo pair preprocessed by :meth:`Detector.prepare_pair`: ``tensors`` (one (2, 3,
+    h, w) batch, or one (1, 3, h, w) per image), each image's letterbox (``params``) and (h, w)
+    ``shapes``, and the milliseconds it took."""
+
+    tensors: tuple[np.ndarray, ...]
+    params: tuple[dd.Letterbox, dd.Letterbox]
+    shapes: tuple[tuple[int, int], tuple[int, int]]
+    preprocess_ms: float
+
+
+def _shapes(images: Sequence[np.ndarray]) -> tuple[tuple[int, int], tuple[int, int]]:
+    (h0, w0), (h1, w1) = (im.shape[:2] for im in images)
+    return (int(h0), int(w0)), (int(h1), int(w1))
 
 
 def _as_hw(size: Any) -> tuple[int, int]:

@@ -162,6 +162,24 @@ class ContentBoxes:
         )
 
 
+class PreparingBoxes(ContentBoxes):
+    """ContentBoxes split as the ONNX detector is: prepare_pair (in process's read thread),
+    then detect_prepared."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.prepared_in: set[str] = set()
+
+    def prepare_pair(self, left, right):  # noqa: ANN001, ANN201
+        import threading
+
+        self.prepared_in.add(threading.current_thread().name)
+        return (left.copy(), right.copy())
+
+    def detect_prepared(self, prepared):  # noqa: ANN001, ANN201
+        return self.detect_pair(*prepared)
+
+
 def _messages(path: Path) -> list[tuple[str, int, bytes]]:
     from mcap.reader import make_reader
 
@@ -184,6 +202,37 @@ def test_pipelined_output_equals_sequential(tmp_path: Path) -> None:
         assert summary.stage_ms["costmap_ms"] >= 0.0  # detection time not counted twice
         outs[pipelined] = _messages(out)
     assert len(outs[True]) == len(outs[False]) > 16 * 6
+    assert outs[True] == outs[False]
+
+
+def test_pipelined_preparing_detector_equals_sequential(tmp_path: Path) -> None:
+    outs, plain = {}, tmp_path / "plain.mcap"
+    process_recording(REC, plain, end_s=1.55, detector=ContentBoxes(), method="analytic",
+                      progress=False, pipelined=False)  # fmt: skip
+    for pipelined in (True, False):
+        out = tmp_path / f"out_{pipelined}.mcap"
+        det = PreparingBoxes()
+        process_recording(REC, out, end_s=1.55, detector=det, method="analytic",
+                          progress=False, pipelined=pipelined)  # fmt: skip
+        outs[pipelined] = _messages(out)
+        assert det.calls == 16
+        # Pipelined, the preprocessing runs with the reading; otherwise in the caller.
+        assert det.prepared_in == ({"stereoviz-read"} if pipelined else set())
+    assert outs[True] == outs[False] == _messages(plain)
+
+
+def test_pipelined_shipped_detector_equals_sequential(tmp_path: Path) -> None:
+    from stereoviz.models.detector import Detector, default_model_path
+
+    if not default_model_path().is_file():
+        pytest.skip("no shipped detector model")
+    outs, counts = {}, {}
+    for pipelined in (True, False):
+        out = tmp_path / f"out_{pipelined}.mcap"
+        s = process_recording(REC, out, end_s=1.05, detector=Detector(), method="analytic",
+                              progress=False, pipelined=pipelined)  # fmt: skip
+        outs[pipelined], counts[pipelined] = _messages(out), s.objects
+    assert counts[True] == counts[False] > 0
     assert outs[True] == outs[False]
 
 

@@ -115,6 +115,23 @@ def test_pair_modes_give_the_same_detections(colour_onnx: Path, mode: str):
     det.close()
 
 
+@pytest.mark.parametrize("mode", ["batched", "sequential", "parallel"])
+def test_prepared_pairs_detect_as_detect_pair(colour_onnx: Path, mode: str):
+    red, green = solid(48, 64, (255, 0, 0)), solid(48, 64, (0, 255, 0))
+    det = Detector(colour_onnx, mode=mode, threads=2)
+    want_rg, want_gr = det.detect_pair(red, green), det.detect_pair(green, red)
+    # Several prepared pairs waiting at once (as in process's read-ahead): each keeps its own
+    # tensors, so running them later, in any order, gives each pair's own detections.
+    first, second = det.prepare_pair(red, green), det.prepare_pair(green, red)
+    assert all(not np.shares_memory(a, b) for a in first.tensors for b in second.tensors)
+    assert len(first.tensors) == (1 if mode == "batched" else 2)
+    assert first.shapes == ((48, 64), (48, 64)) and first.preprocess_ms >= 0
+    assert det.detect_prepared(second) == want_gr
+    assert det.detect_prepared(first) == want_rg
+    assert det.timings["preprocess_ms"] == first.preprocess_ms
+    det.close()
+
+
 def test_float16_input_export(tmp_path: Path):
     path = om.colour_model(
         tmp_path / "half.onnx",
