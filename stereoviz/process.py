@@ -94,12 +94,14 @@ def build_processor(
     left_only: bool = False,
     detector: Any = None,
     history: bool = True,
+    detector_mode: str = "auto",
 ) -> tuple[FrameProcessor, CostmapTimeline]:
     """The processor and an empty costmap timeline for ``recording`` (a ``Recording``).
 
     The global costmap grid covers the robot's path (from TF) plus ``params.padding_m``.
     ``history=False``: a timeline that keeps only the current layers (single-pass jobs: memory
-    flat in the recording's length).
+    flat in the recording's length). ``detector_mode``: how the shipped or ``detector_model``
+    detector runs a pair (``Detector``'s ``mode``; ignored with ``detector``).
     """
     from stereoviz.models.detector import Detector
     from stereoviz.models.estimator import default_estimator
@@ -121,7 +123,7 @@ def build_processor(
     rig = StereoRig.from_camera_info(*info)
     estimator = default_estimator(rig=rig, method=method, model_dir=models_dir)
     if detector is None:
-        detector = Detector(detector_model)
+        detector = Detector(detector_model, mode=detector_mode)  # type: ignore[arg-type]
     processor = FrameProcessor(
         detector=detector,
         estimator=estimator,
@@ -303,6 +305,7 @@ def process_recording(
     detector: Any = None,
     overrides: dict[str, str] | None = None,
     pipelined: bool = True,
+    detector_mode: str = "auto",
 ) -> ProcessSummary:
     """Run the pipeline over a recording and write an annotated MCAP (see the README).
 
@@ -336,6 +339,7 @@ def process_recording(
             left_only=left_only,
             detector=detector,
             history=False,
+            detector_mode=detector_mode,
         )
         stamps = [
             s
@@ -434,6 +438,7 @@ def export_at(
     detector: Any = None,
     on_progress: Callable[[int], None] | None = None,
     overrides: dict[str, str] | None = None,
+    detector_mode: str = "auto",
 ) -> list[Any]:
     """The costmap the robot had at ``at_s`` seconds into the recording, exported (PGM/YAML,
     PNG, NPY, JSON per layer) under ``out_dir``. Returns the ``SnapshotFiles`` per layer."""
@@ -456,6 +461,7 @@ def export_at(
             method=method,
             detector=detector,
             history=False,
+            detector_mode=detector_mode,
         )
         stamps = [s for s in rec.frame_stamps() if s <= at_ns]  # type: ignore[operator]
         if not stamps:

@@ -51,6 +51,10 @@ def test_unknown_option_is_one_line_error_exit_1() -> None:
         (["simulate", "--shard", "3/2", "-o", "x"], "stereoviz simulate: error: argument --shard"),
         (["info", "--bogus", "x.mcap"], "stereoviz: error: unrecognized arguments: --bogus"),
         (["no-such-command"], "stereoviz: error: argument COMMAND: invalid choice"),
+        (
+            ["export", "x.mcap", "--at", "1", "-o", "d", "--detector-mode", "fast"],
+            "stereoviz export: error: argument --detector-mode: invalid choice: 'fast'",
+        ),
     ],
 )
 def test_bad_arguments_give_one_line_naming_the_argument(args: list[str], expected: str) -> None:
@@ -59,3 +63,18 @@ def test_bad_arguments_give_one_line_naming_the_argument(args: list[str], expect
     assert res.stderr.startswith(expected), res.stderr
     assert res.stderr.count("\n") == 1, res.stderr
     assert "--help" in res.stderr
+
+
+@pytest.mark.parametrize(
+    ("flag", "expected"),
+    [
+        ("--model", "stereoviz: error: --model {}: expected an ONNX model file, found nothing"),
+        ("--models", "stereoviz: error: --models {}: expected a folder of depth/size models"),
+    ],
+)
+def test_view_checks_model_paths_before_starting(tmp_path, flag: str, expected: str) -> None:
+    missing = tmp_path / "missing"
+    res = run_cli("view", flag, str(missing), "--port", "0")
+    assert res.returncode == 1, res.stderr
+    assert res.stderr.startswith(expected.format(missing)), res.stderr
+    assert res.stderr.count("\n") == 1

@@ -6,18 +6,18 @@ import argparse
 from typing import Any
 
 
-def add_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--topic",
-        action="append",
-        default=[],
-        metavar="ROLE=TOPIC",
-        help="override topic discovery, e.g. lidar=/front/scan or left_image=/cam0/image_raw "
-        "(repeatable; roles as in `stereoviz info`)",
-    )
-    g = parser.add_argument_group("pipeline")
+def add_model_arguments(g: Any) -> None:
+    """``--model``, ``--detector-mode``, ``--models``, ``--method`` (also the viewer's)."""
     g.add_argument(
         "--model", metavar="MODEL.onnx", help="YOLO detector (default: the shipped model)"
+    )
+    g.add_argument(
+        "--detector-mode",
+        choices=("auto", "parallel", "batched", "sequential"),
+        default="auto",
+        help="how the detector runs a stereo pair: two sessions at once, one batch of two, or "
+        "one image after the other (auto: parallel with 2+ cores; benchmarks/bench_detector.py "
+        "measures them)",
     )
     g.add_argument(
         "--models",
@@ -31,6 +31,19 @@ def add_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
         help="depth estimation: the paper's XGBoost regression (default), f·B/D, or "
         "sub-pixel refined disparity",
     )
+
+
+def add_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--topic",
+        action="append",
+        default=[],
+        metavar="ROLE=TOPIC",
+        help="override topic discovery, e.g. lidar=/front/scan or left_image=/cam0/image_raw "
+        "(repeatable; roles as in `stereoviz info`)",
+    )
+    g = parser.add_argument_group("pipeline")
+    add_model_arguments(g)
     g.add_argument(
         "--left-only",
         action="store_true",

@@ -38,6 +38,7 @@ def run(args: argparse.Namespace) -> int:
         method=args.method,
         progress=not args.quiet,
         overrides=topic_overrides(args),
+        detector_mode=args.detector_mode,
     )
     for f in files:
         for path in (f.yaml, f.pgm, f.raw_yaml, f.raw_pgm, f.png, f.npy, f.json):

@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         overrides=topic_overrides(args),
         pipelined=not args.no_pipeline,
+        detector_mode=args.detector_mode,
     )
     stages = ", ".join(f"{k[:-3]} {v:.1f}" for k, v in summary.stage_ms.items())
     print(

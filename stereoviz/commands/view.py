@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 HELP = "open the web viewer (viser) on a recording or a directory of recordings"
 
@@ -42,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=8080,
         help="port (default 8080; the next free one is used when it is taken)",
     )
+    from stereoviz.commands._common import add_model_arguments
+
+    add_model_arguments(parser.add_argument_group("pipeline"))
     parser.add_argument(
         "--export-dir",
         metavar="DIR",
@@ -57,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from stereoviz.errors import ConfigError
     from stereoviz.ui.app import ViewerApp, default_recordings_dir
     from stereoviz.ui.layout import Layout, load_layout, shipped_layouts_dir
+    from stereoviz.ui.processing import default_pipeline_factory
 
     if not 0 <= args.port <= 65535:
         raise ConfigError(f"--port: expected 0..65535 (0: any free port), found {args.port}")
@@ -73,6 +78,14 @@ def run(args: argparse.Namespace) -> int:
         if target.is_file() and target.suffix != ".mcap":
             raise ConfigError(f"{target}: expected an .mcap file or a directory")
 
+    for flag, path, kind in (("--model", args.model, "file"), ("--models", args.models, "dir")):
+        # Checked now: in the viewer a bad path would only show as a panel error later.
+        if path is not None and not (
+            Path(path).is_file() if kind == "file" else Path(path).is_dir()
+        ):
+            what = "an ONNX model file" if kind == "file" else "a folder of depth/size models"
+            raise ConfigError(f"{flag} {path}: expected {what}, found nothing there")
+
     layouts_dir = shipped_layouts_dir()
     if args.layout is not None:
         layout = load_layout(args.layout)
@@ -88,9 +101,20 @@ def run(args: argparse.Namespace) -> int:
             "and trigger exports",
             file=sys.stderr,
         )
+
+    def pipeline_factory(current: Layout) -> Any:
+        return default_pipeline_factory(
+            current,
+            detector_model=args.model,
+            models_dir=args.models,
+            method=args.method,
+            detector_mode=args.detector_mode,
+        )
+
     app = ViewerApp(
         target,
         layout=layout,
+        pipeline_factory=pipeline_factory,
         layouts_dir=layouts_dir if layouts_dir.is_dir() else None,
         export_dir=Path(args.export_dir),
         host=args.host,

@@ -41,10 +41,18 @@ def engine_params(layout: Layout) -> Any:
     return with_height_band(params, layout.costmap)
 
 
-def default_pipeline_factory(layout: Layout) -> Any:
-    """``rec -> (processor, timeline)`` with the shipped detector and estimator; None when the
-    engine cannot be imported (the viewer then shows raw data only). A missing model surfaces
-    as the worker's error (shown in the panel), not here."""
+def default_pipeline_factory(
+    layout: Layout,
+    *,
+    detector_model: str | None = None,
+    models_dir: str | None = None,
+    method: str = "xgboost",
+    detector_mode: str = "auto",
+) -> Any:
+    """``rec -> (processor, timeline)`` with the shipped detector and estimator (or the given
+    ``detector_model`` / ``models_dir``, ``method``, ``detector_mode`` as in ``process``); None
+    when the engine cannot be imported (the viewer then shows raw data only). A missing model
+    surfaces as the worker's error (shown in the panel), not here."""
     try:
         from stereoviz.process import build_processor
     except ImportError:
@@ -54,6 +62,14 @@ def default_pipeline_factory(layout: Layout) -> Any:
     def build(rec: Any) -> tuple[Any, Any]:
         # No timeline history: the viewer keeps each step's obstacle layers itself (compressed),
         # so a long recording does not also keep every perception and a raw snapshot per 10.
-        return build_processor(rec, params=params, history=False)
+        return build_processor(
+            rec,
+            params=params,
+            history=False,
+            detector_model=detector_model,
+            models_dir=models_dir,
+            method=method,
+            detector_mode=detector_mode,
+        )
 
     return build

@@ -80,7 +80,8 @@ def test_process_builds_the_lidar_costmap_from_the_cloud(tmp_path: Path) -> None
 
     out = tmp_path / "out.mcap"
     args = ["process", str(REC), "-o", str(out), "--end", "2.05", "--quiet"]
-    assert main([*args, "--min-obstacle-height", "0.05"]) == 0
+    # (one image after the other: the same detections as the default's two parallel sessions)
+    assert main([*args, "--min-obstacle-height", "0.05", "--detector-mode", "sequential"]) == 0
     with Recording(REC) as rec:
         gt = rec.ground_truth()
     with out.open("rb") as f:
