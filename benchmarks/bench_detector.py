@@ -250,6 +250,12 @@ def main() -> int:
     ap.add_argument("--modes", default="batched,sequential,parallel")
     ap.add_argument("--prepost", type=int, default=200, help="repeats of pre/post alone (0: skip)")
     ap.add_argument("--json", type=Path, help="also write the figures as JSON here")
+    ap.add_argument(
+        "--sizes",
+        default="",
+        metavar="HxW,...",
+        help="also time these input sizes (dynamic-shape export, auto mode), e.g. 288x384,384x512",
+    )
     args = ap.parse_args()
 
     tmp = tempfile.TemporaryDirectory()
@@ -297,6 +303,21 @@ def main() -> int:
         "turns; pre = letterbox + "
         "tensor, post = decode + NMS + scaling)"
     )
+    sizes = {}
+    if args.sizes:
+        by_size = {}
+        for text in args.sizes.split(","):
+            try:
+                h, w = (int(v) for v in text.lower().split("x"))
+            except ValueError:
+                ap.error(f"--sizes: expected HxW, found {text!r}")
+            by_size[f"{h}x{w}"] = Detector(model, imgsz=(h, w), threads=args.threads)
+        sizes = bench(by_size, pair, args.warmup, args.repeat)
+        print(f"input sizes, auto mode ({probe.mode}), sizes taking turns:")
+        print(f"{'input':<11} {'ms/pair':>8} {'best':>7} {'infer':>7}")
+        for name, r in sizes.items():
+            by_size[name].close()
+            print(f"{name:<11} {r['total']:8.2f} {r['best']:7.2f} {r['inf']:7.2f}")
     prepost = bench_prepost(probe, pair, args.prepost) if args.prepost > 0 else {}
     if prepost:
         print(
@@ -323,6 +344,7 @@ def main() -> int:
             "skipped": skipped,
             "prepost": prepost,
             "prepost_repeat": args.prepost,
+            "sizes": sizes,
         }
         args.json.write_text(json.dumps(result, indent=1))
     tmp.cleanup()

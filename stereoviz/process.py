@@ -95,13 +95,15 @@ def build_processor(
     detector: Any = None,
     history: bool = True,
     detector_mode: str = "auto",
+    detector_imgsz: int | tuple[int, int] | None = None,
 ) -> tuple[FrameProcessor, CostmapTimeline]:
     """The processor and an empty costmap timeline for ``recording`` (a ``Recording``).
 
     The global costmap grid covers the robot's path (from TF) plus ``params.padding_m``.
     ``history=False``: a timeline that keeps only the current layers (single-pass jobs: memory
     flat in the recording's length). ``detector_mode``: how the shipped or ``detector_model``
-    detector runs a pair (``Detector``'s ``mode``; ignored with ``detector``).
+    detector runs a pair (``Detector``'s ``mode``), ``detector_imgsz`` its input size (a
+    dynamic-shape export's; default the export's); both ignored with ``detector``.
     """
     from stereoviz.models.detector import Detector
     from stereoviz.models.estimator import default_estimator
@@ -123,7 +125,11 @@ def build_processor(
     rig = StereoRig.from_camera_info(*info)
     estimator = default_estimator(rig=rig, method=method, model_dir=models_dir)
     if detector is None:
-        detector = Detector(detector_model, mode=detector_mode)  # type: ignore[arg-type]
+        detector = Detector(
+            detector_model,
+            mode=detector_mode,  # type: ignore[arg-type]
+            imgsz=detector_imgsz,
+        )
     processor = FrameProcessor(
         detector=detector,
         estimator=estimator,
@@ -306,6 +312,7 @@ def process_recording(
     overrides: dict[str, str] | None = None,
     pipelined: bool = True,
     detector_mode: str = "auto",
+    detector_imgsz: int | tuple[int, int] | None = None,
 ) -> ProcessSummary:
     """Run the pipeline over a recording and write an annotated MCAP (see the README).
 
@@ -340,6 +347,7 @@ def process_recording(
             detector=detector,
             history=False,
             detector_mode=detector_mode,
+            detector_imgsz=detector_imgsz,
         )
         stamps = [
             s
@@ -439,6 +447,7 @@ def export_at(
     on_progress: Callable[[int], None] | None = None,
     overrides: dict[str, str] | None = None,
     detector_mode: str = "auto",
+    detector_imgsz: int | tuple[int, int] | None = None,
 ) -> list[Any]:
     """The costmap the robot had at ``at_s`` seconds into the recording, exported (PGM/YAML,
     PNG, NPY, JSON per layer) under ``out_dir``. Returns the ``SnapshotFiles`` per layer."""
@@ -462,6 +471,7 @@ def export_at(
             detector=detector,
             history=False,
             detector_mode=detector_mode,
+            detector_imgsz=detector_imgsz,
         )
         stamps = [s for s in rec.frame_stamps() if s <= at_ns]  # type: ignore[operator]
         if not stamps:

@@ -274,3 +274,21 @@ def test_run_all_quick_runs_the_other_benchmarks(tmp_path: Path) -> None:
         "PASS",
         "MISS",
     }
+
+
+def test_bench_detector_times_modes_and_input_sizes(tmp_path: Path) -> None:
+    import subprocess
+
+    out = tmp_path / "det.json"
+    script = REPO / "benchmarks" / "bench_detector.py"
+    args = ["--repeat", "2", "--warmup", "1", "--prepost", "0", "--sizes", "288x384,320x416"]
+    res = subprocess.run(
+        [sys.executable, str(script), *args, "--json", str(out)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    figures = json.loads(out.read_text())
+    assert set(figures["modes"]) == {"batched", "sequential", "parallel"}
+    assert set(figures["sizes"]) == {"288x384", "320x416"}
+    assert all(r["total"] > r["inf"] > 0 for r in figures["sizes"].values())
+    assert "input sizes, auto mode" in res.stdout

@@ -78,3 +78,10 @@ def test_view_checks_model_paths_before_starting(tmp_path, flag: str, expected: 
     assert res.returncode == 1, res.stderr
     assert res.stderr.startswith(expected.format(missing)), res.stderr
     assert res.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("command", [["process", "x.mcap", "-o", "y.mcap"], ["view"]])
+def test_imgsz_with_three_numbers_is_one_line(command: list[str]) -> None:
+    res = run_cli(*command, "--imgsz", "288", "384", "3")
+    assert res.returncode == 1, res.stderr
+    assert res.stderr == "stereoviz: error: --imgsz takes N or H W, found 3 numbers\n"

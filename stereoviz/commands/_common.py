@@ -20,6 +20,14 @@ def add_model_arguments(g: Any) -> None:
         "measures them)",
     )
     g.add_argument(
+        "--imgsz",
+        type=int,
+        nargs="+",
+        metavar="N",
+        help="detector input size (N or H W) for a dynamic-shape export (default: the export's; "
+        "larger finds smaller objects and costs more: docs/detector.md measures it)",
+    )
+    g.add_argument(
         "--models",
         metavar="DIR",
         help="depth/size models from `stereoviz calibrate` (default: the shipped ones)",
@@ -150,3 +158,14 @@ def progress_reporter(label: str, unit: str, every: int) -> tuple[Any, bool]:
             print(f"{label}: {n} {unit}", file=sys.stderr, flush=True)
 
     return report, tty
+
+
+def imgsz_arg(values: list[int] | None) -> int | tuple[int, int] | None:
+    """``--imgsz N`` or ``--imgsz H W`` as ``Detector`` takes it; None when not given."""
+    from stereoviz.errors import ConfigError
+
+    if not values:
+        return None
+    if len(values) > 2:
+        raise ConfigError(f"--imgsz takes N or H W, found {len(values)} numbers")
+    return values[0] if len(values) == 1 else (values[0], values[1])

@@ -51,11 +51,9 @@ def run(args: argparse.Namespace) -> int:
     from stereoviz.models.detector import Detector, load_names_file
 
     names = load_names_file(args.names) if args.names else None
-    imgsz = None
-    if args.imgsz:
-        if len(args.imgsz) > 2:
-            raise ConfigError(f"--imgsz takes N or H W, found {len(args.imgsz)} numbers")
-        imgsz = args.imgsz[0] if len(args.imgsz) == 1 else (args.imgsz[0], args.imgsz[1])
+    from stereoviz.commands._common import imgsz_arg
+
+    imgsz = imgsz_arg(args.imgsz)
     detector = Detector(
         args.model, names=names, conf=args.conf, iou=args.iou, max_det=args.max_det, imgsz=imgsz
     )

@@ -126,11 +126,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(
             f"--min-height/--min-box: expected >= 0 px, found {args.min_height}/{args.min_box}"
         )
-    imgsz = None
-    if args.imgsz:
-        if len(args.imgsz) > 2:
-            raise ConfigError(f"--imgsz takes N or H W, found {len(args.imgsz)} numbers")
-        imgsz = args.imgsz[0] if len(args.imgsz) == 1 else (args.imgsz[0], args.imgsz[1])
+    from stereoviz.commands._common import imgsz_arg
+
+    imgsz = imgsz_arg(args.imgsz)
     for s in args.sources:  # a bad path fails before the detector loads
         source_kind(s)
     names = load_names_file(args.names) if args.names else None

@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import argparse
 
-from stereoviz.commands._common import add_pipeline_arguments, engine_params, topic_overrides
+from stereoviz.commands._common import (
+    add_pipeline_arguments,
+    engine_params,
+    imgsz_arg,
+    topic_overrides,
+)
 
 HELP = "export the costmap the robot had at a time: map_server PGM+YAML, PNG, NPY, JSON"
 
@@ -39,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         overrides=topic_overrides(args),
         detector_mode=args.detector_mode,
+        detector_imgsz=imgsz_arg(args.imgsz),
     )
     for f in files:
         for path in (f.yaml, f.pgm, f.raw_yaml, f.raw_pgm, f.png, f.npy, f.json):

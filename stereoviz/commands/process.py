@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import argparse
 
-from stereoviz.commands._common import add_pipeline_arguments, engine_params, topic_overrides
+from stereoviz.commands._common import (
+    add_pipeline_arguments,
+    engine_params,
+    imgsz_arg,
+    topic_overrides,
+)
 
 HELP = "run detection, estimation and costmaps over a recording; write an annotated MCAP"
 
@@ -64,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
         overrides=topic_overrides(args),
         pipelined=not args.no_pipeline,
         detector_mode=args.detector_mode,
+        detector_imgsz=imgsz_arg(args.imgsz),
     )
     stages = ", ".join(f"{k[:-3]} {v:.1f}" for k, v in summary.stage_ms.items())
     print(

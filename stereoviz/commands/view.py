@@ -58,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
+    from stereoviz.commands._common import imgsz_arg
     from stereoviz.errors import ConfigError
     from stereoviz.ui.app import ViewerApp, default_recordings_dir
     from stereoviz.ui.layout import Layout, load_layout, shipped_layouts_dir
@@ -86,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
             what = "an ONNX model file" if kind == "file" else "a folder of depth/size models"
             raise ConfigError(f"{flag} {path}: expected {what}, found nothing there")
 
+    imgsz = imgsz_arg(args.imgsz)
     layouts_dir = shipped_layouts_dir()
     if args.layout is not None:
         layout = load_layout(args.layout)
@@ -109,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
             models_dir=args.models,
             method=args.method,
             detector_mode=args.detector_mode,
+            detector_imgsz=imgsz,
         )
 
     app = ViewerApp(

@@ -48,11 +48,12 @@ def default_pipeline_factory(
     models_dir: str | None = None,
     method: str = "xgboost",
     detector_mode: str = "auto",
+    detector_imgsz: int | tuple[int, int] | None = None,
 ) -> Any:
     """``rec -> (processor, timeline)`` with the shipped detector and estimator (or the given
-    ``detector_model`` / ``models_dir``, ``method``, ``detector_mode`` as in ``process``); None
-    when the engine cannot be imported (the viewer then shows raw data only). A missing model
-    surfaces as the worker's error (shown in the panel), not here."""
+    ``detector_model`` / ``models_dir``, ``method``, ``detector_mode``, ``detector_imgsz``, as
+    in ``process``); None when the engine cannot be imported (the viewer then shows raw data
+    only). A missing model surfaces as the worker's error (shown in the panel), not here."""
     try:
         from stereoviz.process import build_processor
     except ImportError:
@@ -70,6 +71,7 @@ def default_pipeline_factory(
             models_dir=models_dir,
             method=method,
             detector_mode=detector_mode,
+            detector_imgsz=detector_imgsz,
         )
 
     return build
