@@ -5,7 +5,6 @@ are checked exactly: the prefix recordings' lengths and stamps, the flatness ver
 
 from __future__ import annotations
 
-import importlib.util
 import re
 import subprocess
 import sys
@@ -17,19 +16,14 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT = REPO / "recordings" / "default.mcap"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _benchmarks import load_benchmark  # noqa: E402
+
 pytestmark = pytest.mark.skipif(not DEFAULT.exists(), reason="shipped recording missing")
 
 
 def _bench() -> ModuleType:
-    name = "bench_long"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("bench_long")
 
 
 def test_prefix_recordings_are_whole_copies_with_shifted_stamps(tmp_path: Path) -> None:

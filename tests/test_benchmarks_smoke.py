@@ -5,11 +5,9 @@ error handling of ``run_all.py``) are exact. No timing is asserted anywhere.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
@@ -21,19 +19,10 @@ from stereoviz.types import BoxAnnotation, LaserScan, Transform
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT = REPO / "recordings" / "default.mcap"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _benchmarks import load_benchmark as _bench  # noqa: E402
+
 pytestmark = pytest.mark.skipif(not DEFAULT.exists(), reason="shipped recording missing")
-
-
-def _bench(name: str) -> ModuleType:
-    """Import ``benchmarks/<name>.py`` (the folder is not a package)."""
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope="module")

@@ -250,3 +250,17 @@ def viewer_app(root: Any, export_dir: Any, **kwargs: Any) -> Any:
         export_dir=export_dir,
         **kwargs,
     )
+
+
+def fake_recording_viewer(tmp_path: Any, frames: int, pipeline_factory: Any) -> Any:
+    """``viewer_app`` on a folder whose ``default.mcap`` opens as a ``FakeRecording`` of
+    ``frames`` frames; exports under ``tmp_path/exports``."""
+    root = tmp_path / "recordings"
+    root.mkdir()
+    (root / "default.mcap").write_bytes(b"\x89MCAP0\r\n")  # the fake reader ignores the bytes
+    return viewer_app(
+        root,
+        tmp_path / "exports",
+        open_recording=lambda path, layout: FakeRecording(path, frames),
+        pipeline_factory=pipeline_factory,
+    )

@@ -30,15 +30,9 @@ from stereoviz.ui.app import ViewerApp  # noqa: E402
 
 @pytest.fixture()
 def app(tmp_path: Path) -> Iterator[ViewerApp]:
-    root = tmp_path / "recordings"
-    root.mkdir()
-    (root / "default.mcap").write_bytes(b"\x89MCAP0\r\n")  # the fake reader ignores the bytes
-    viewer = fakes.viewer_app(
-        root,
-        tmp_path / "exports",
-        open_recording=lambda path, layout: fakes.FakeRecording(path, 20),
-        pipeline_factory=lambda layout: None,  # raw frames: nothing runs behind
-    )
+    viewer = fakes.fake_recording_viewer(
+        tmp_path, 20, lambda layout: None
+    )  # raw frames: nothing runs behind
     try:
         yield viewer
     finally:
