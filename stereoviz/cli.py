@@ -30,6 +30,7 @@ COMMANDS: tuple[str, ...] = (
     "evaluate_detector",
     "calibrate",
     "train_detector",
+    "quantize_detector",
 )
 
 
