@@ -319,10 +319,12 @@ def run(
     end_s: float | None = None,
     profile_top: int = 0,
     model: Path | None = None,
+    imgsz: tuple[int, int] | None = None,
     log: Any = print,
 ) -> dict[str, Any]:
     """Measure; return the figures (see the module docstring). ``model``: an ONNX detector to
-    use instead of the shipped one (or of the stand-in when there is none)."""
+    use instead of the shipped one (or of the stand-in when there is none); ``imgsz``: its
+    input size (h, w) instead of the export's."""
     shipped = default_model_path()
     tmp = tempfile.TemporaryDirectory(prefix="bench-process-")
     out = Path(tmp.name) / "out.mcap"
@@ -331,9 +333,10 @@ def run(
     if model is not None or shipped.is_file():
         from stereoviz.models.detector import Detector
 
-        inner: Any = Detector(model or shipped)
+        inner: Any = Detector(model or shipped, imgsz=imgsz)
         where = model if model is not None else f"shipped {shipped.relative_to(REPO)}"
-        label = f"{where} (mode {inner.mode})"
+        h, w = inner.input_size
+        label = f"{where} (mode {inner.mode}, input {h}x{w})"
         stand_in = False
     else:
         inner = TrueBoxDetector.from_recording(recording, end_ns)
@@ -349,6 +352,7 @@ def run(
         "end_s": end_s,
         "detector": label,
         "shipped_detector": model is None and not stand_in,
+        "input_size": None if stand_in else list(inner.input_size),
         "stand_in_detector": stand_in,
         "read_decode_ms": decode_ms,
         "methods": {},
@@ -454,6 +458,9 @@ def main() -> int:
     ap.add_argument("--end", type=float, help="process only the first S seconds")
     ap.add_argument("--profile", type=int, default=0, metavar="N", help="cProfile top N")
     ap.add_argument("--model", type=Path, help="ONNX detector instead of the shipped one")
+    ap.add_argument(
+        "--imgsz", nargs=2, type=int, metavar=("H", "W"), help="detector input size (h w)"
+    )
     ap.add_argument("--quick", action="store_true", help="first second, one run (CI smoke)")
     ap.add_argument("--json", type=Path, help="also write the figures as JSON here")
     args = ap.parse_args()
@@ -463,6 +470,7 @@ def main() -> int:
     result = run(
         args.recording, methods=methods, repeat=args.repeat, end_s=args.end,
         profile_top=args.profile, model=args.model,
+        imgsz=tuple(args.imgsz) if args.imgsz else None,
     )  # fmt: skip
     if args.json:
         args.json.write_text(json.dumps(result, indent=1))

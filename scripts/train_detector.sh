@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Trains the shipped detector from scratch: simulated, domain-randomised data -> YOLOv8n -> ONNX.
+# Trains the shipped detector from scratch: simulated, domain-randomised data -> YOLOv8n -> ONNX
+# -> INT8 ONNX.
 # Needs the training extra in its own environment (Ultralytics is AGPL-3.0, never a run-time
 # dependency):
 #   python3 -m venv .venv-train && .venv-train/bin/pip install torch torchvision && \
@@ -15,6 +16,9 @@ COUNT="${3:-2400}"
 DEVICE="${DEVICE:-cpu}"
 mkdir -p build
 "$PY" -m stereoviz simulate --dataset detector -o build/detector_dataset --count "$COUNT" --seed 0
-"$PY" -m stereoviz train-detector build/detector_dataset/data.yaml -o stereoviz/assets/detector.onnx \
+"$PY" -m stereoviz train-detector build/detector_dataset/data.yaml -o build/detector_fp32.onnx \
   --model yolov8n.yaml --imgsz 384 --export-imgsz 288 384 --epochs "$EPOCHS" --batch 16 --seed 0 \
   --device "$DEVICE" --project build/detector_runs --name yolov8n
+# The shipped file: the INT8 copy, calibrated on training images at the input it runs at.
+"$PY" -m stereoviz quantize-detector build/detector_fp32.onnx build/detector_dataset/data.yaml \
+  -o stereoviz/assets/detector.onnx --imgsz 384 512 --images 128

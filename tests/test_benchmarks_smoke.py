@@ -158,6 +158,7 @@ def test_bench_process_runs_on_tiny_inputs(tiny: Path, capsys: pytest.CaptureFix
         assert result["stand_in"] == {"calls": 4 * frames, "misses": 0}
     else:
         assert result["shipped_detector"] and "stand_in" not in result
+        assert len(result["input_size"]) == 2 and "input " in result["detector"]
     assert list(r["stage_ms"]) == list(p.STAGES)
     # The stage breakdown comes from the sequential runs and adds up to their time per pair.
     seq = r["sequential"]
@@ -166,6 +167,17 @@ def test_bench_process_runs_on_tiny_inputs(tiny: Path, capsys: pytest.CaptureFix
     assert r["outside_network_ms"] == pytest.approx(r["ms_per_pair"] - r["network_ms"])
     assert "pipelined / sequential throughput" in out
     assert "tottime" in result["profile"]["text"]
+
+
+@pytest.mark.slow
+def test_bench_process_takes_the_input_size(tiny: Path) -> None:
+    from stereoviz.models.detector import default_model_path
+
+    if not default_model_path().is_file():
+        pytest.skip("no shipped detector: the stand-in has no input size")
+    p = _bench("bench_process")
+    result = p.run(tiny, methods=("analytic",), repeat=1, imgsz=(192, 256), log=lambda *_: None)
+    assert result["input_size"] == [192, 256] and "input 192x256" in result["detector"]
 
 
 # --------------------------------------------------------------------------------------------

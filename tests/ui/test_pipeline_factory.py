@@ -17,7 +17,7 @@ REC = Path(__file__).resolve().parents[2] / "recordings" / "default.mcap"
 @pytest.mark.skipif(not default_model_path().is_file(), reason="no shipped detector model")
 @pytest.mark.parametrize(
     ("mode", "method", "imgsz", "input_size"),
-    [("sequential", "analytic", (384, 512), (384, 512)), ("auto", "xgboost", None, (288, 384))],
+    [("sequential", "analytic", (288, 384), (288, 384)), ("auto", "xgboost", None, (384, 512))],
 )
 def test_factory_builds_what_the_command_line_asked(
     mode: str, method: str, imgsz: tuple[int, int] | None, input_size: tuple[int, int]
@@ -35,6 +35,6 @@ def test_factory_builds_what_the_command_line_asked(
     assert det.path == default_model_path()
     assert det.mode == (mode if mode != "auto" else ("parallel" if det.threads >= 2 else "batched"))
     assert processor.estimator.method == method
-    assert det.input_size == input_size  # (h, w); the shipped export's own is 288 x 384
+    assert det.input_size == input_size  # (h, w); the shipped model's own is 384 x 512
     assert timeline.history is False
     det.close()
