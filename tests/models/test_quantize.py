@@ -207,3 +207,14 @@ def test_cli_quantizes_and_reports(tmp_path: Path, run_cli):
     assert det.names == {0: "red", 1: "green", 2: "blue"}
     bad = run_cli("quantize-detector", str(TINY), str(tmp_path / "none"), "-o", str(out))
     assert bad.returncode == 1 and "none: not found" in bad.stderr
+
+
+def test_quantisation_writes_nothing_but_its_output(tmp_path: Path, monkeypatch):
+    """onnxruntime's passes write temporary models; none may land in the working folder or
+    beside the output."""
+    work, out_dir = tmp_path / "cwd", tmp_path / "out"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    qm.quantize_detector(TINY, out_dir / "m.onnx", _images(3), imgsz=(96, 128))
+    assert list(work.iterdir()) == []
+    assert [p.name for p in out_dir.iterdir()] == ["m.onnx"]
