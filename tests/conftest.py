@@ -23,21 +23,3 @@ def shared_data() -> Path:
 @pytest.fixture(scope="session")
 def recordings_dir() -> Path:
     return RECORDINGS
-
-
-@pytest.fixture(scope="session")
-def run_cli():  # noqa: ANN201 - returns the runner
-    """``run_cli(*args, timeout=300)``: ``python -m stereoviz ARGS`` in a subprocess, output
-    captured as text."""
-    import subprocess
-    import sys
-
-    def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-        return subprocess.run(
-            [sys.executable, "-m", "stereoviz", *args],
-            capture_output=True,
-            text=True,
-            timeout=timeout,
-        )
-
-    return run

@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-from stereoviz.cli import _available_commands
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _cli import run_cli  # noqa: E402
 
-def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "stereoviz", *args], capture_output=True, text=True, timeout=timeout
-    )
+from stereoviz.cli import _available_commands  # noqa: E402
 
 
 def test_top_level_help_lists_commands() -> None:

@@ -5,13 +5,16 @@ calibration error), scored with the shipped depth/size models."""
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from stereoviz.models.detector import default_model_path
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _cli import run_cli  # noqa: E402
+
+from stereoviz.models.detector import default_model_path  # noqa: E402
 
 WORLD = {
     "name": "evaluate_test",
@@ -35,12 +38,6 @@ WORLD = {
     ],
     "path": {"waypoints": [[-0.5, 0.0], [1.0, 0.0]], "at_end": "stop", "speed": 0.5},
 }  # fmt: skip
-
-
-def run_cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "stereoviz", *args], capture_output=True, text=True, timeout=timeout
-    )
 
 
 @pytest.fixture(scope="module")

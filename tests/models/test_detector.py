@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import _cli  # noqa: E402
 import _onnx_models as om  # noqa: E402
 
 from stereoviz.errors import ConfigError, ModelError  # noqa: E402
@@ -427,14 +429,8 @@ def test_load_names_file_errors(tmp_path: Path):
 # ------------------------------------------------------------------------------------------------
 
 
-def run_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "stereoviz", *args],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return _cli.run_cli(*args, timeout=120, cwd=REPO)
 
 
 def test_cli_detect_json_and_text(colour_onnx: Path, tmp_path: Path):

@@ -14,8 +14,10 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import _onnx_models as om  # noqa: E402
+from _cli import run_cli  # noqa: E402
 from make_ultralytics_fixture import draw, random_recipe  # noqa: E402
 
 from stereoviz.errors import ConfigError, ModelError  # noqa: E402
@@ -191,7 +193,7 @@ def test_calibration_source_errors(tmp_path: Path):
         qm.calibration_images([tmp_path / "empty"], 0)
 
 
-def test_cli_quantizes_and_reports(tmp_path: Path, run_cli):
+def test_cli_quantizes_and_reports(tmp_path: Path):
     _write_images(tmp_path / "frames", 6)
     out = tmp_path / "out" / "int8.onnx"
     res = run_cli(
