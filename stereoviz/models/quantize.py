@@ -5,9 +5,10 @@ unsigned 8-bit (the U8S8 pair that onnxruntime's x86 kernels, VNNI included, run
 activation ranges calibrated on real frames at the input size the model will run at. The detect
 head's decoding (DFL softmax, anchor grid, box arithmetic, class sigmoid) stays in float: it is
 cheap and a box is only as exact as those last steps; the head's box and class branches are
-quantised like the rest of the network. The result is an ordinary ONNX model with the source's Ultralytics metadata (``imgsz`` set
-to the calibrated size, a ``quantization`` entry added), so :class:`Detector` runs it as it runs
-the float export. docs/detector.md measures speed and accuracy against the float model.
+quantised like the rest of the network. The result is an ordinary ONNX model with the source's
+Ultralytics metadata (``imgsz`` set to the calibrated size, a ``quantization`` entry added), so
+:class:`Detector` runs it as it runs the float export. docs/detector.md measures speed and
+accuracy against the float model.
 
 Build-time only: needs the ``onnx`` package (the ``test`` and ``train`` extras carry it);
 nothing here is imported at run time.
@@ -174,6 +175,15 @@ def head_decode_nodes(model: Any) -> list[str]:
     ]
 
 
+def fixed_batches(tensors: Sequence[np.ndarray], batch: int) -> list[np.ndarray]:
+    """(1, 3, h, w) tensors grouped into (batch, 3, h, w) ones for a fixed-batch export, which
+    takes only full batches: the last group is filled up with repeats of its first frame (a
+    repeat brings no value the calibration has not seen)."""
+    groups = [list(tensors[i : i + batch]) for i in range(0, len(tensors), batch)]
+    groups[-1] += [groups[-1][0]] * (batch - len(groups[-1]))
+    return [np.concatenate(g) for g in groups]
+
+
 class _Reader:
     """onnxruntime's CalibrationDataReader protocol over prepared input tensors."""
 
@@ -229,7 +239,11 @@ def quantize_detector(
         found = sorted({nd.op_type for nd in graph.graph.node} & _QUANT_OPS)
         if found:
             raise ModelError(f"{src}: already quantised (found {', '.join(found)} nodes)")
+        if det._input_dtype != np.float32:
+            raise ModelError(f"{src}: a float16 export; quantise the float32 export instead")
         tensors = [det._preprocess([im], reuse=False)[0] for im in images]
+        if isinstance(det.batch, int) and det.batch > 1:
+            tensors = fixed_batches(tensors, det.batch)
         input_name, input_size = det._input_name, det.input_size
     finally:
         det.close()

@@ -122,6 +122,27 @@ def test_refuses_models_it_cannot_quantise(quantised, tmp_path: Path):
     assert not (tmp_path / "x.onnx").exists() and not (tmp_path / "y.onnx").exists()
 
 
+def test_refuses_a_float16_export(tmp_path: Path):
+    anchors = np.array([[32, 20], [32, 40], [20, 10], [20, 10]], dtype=np.float32)
+    half = om.colour_model(
+        tmp_path / "half.onnx",
+        anchors,
+        np.array([[0.9, 0.5], [0.3, 0.8]], dtype=np.float32),
+        half_input=True,
+        metadata=om.ultralytics_metadata(),
+    )
+    with pytest.raises(ModelError, match="half.onnx: a float16 export; quantise the float32"):
+        qm.quantize_detector(half, tmp_path / "q.onnx", _images(2))
+
+
+def test_fixed_batch_calibration_groups_fill_the_last_batch():
+    frames = [np.full((1, 3, 2, 2), v, np.float32) for v in range(5)]
+    groups = qm.fixed_batches(frames, 2)
+    assert [g.shape for g in groups] == [(2, 3, 2, 2)] * 3
+    assert [g[:, 0, 0, 0].tolist() for g in groups] == [[0, 1], [2, 3], [4, 4]]
+    assert [g.shape[0] for g in qm.fixed_batches(frames, 5)] == [5]
+
+
 def test_failed_quantisation_leaves_the_old_output(tmp_path: Path):
     out = tmp_path / "model.onnx"
     out.write_bytes(b"previous model")
