@@ -413,3 +413,26 @@ def test_matches_exact_edt_reference_on_both_code_paths(seed):
         m = (c == NO_INFORMATION) & takes
         want[m] = cost[m]
     assert np.array_equal(inflate(c, 0.05, p), want)
+
+
+@pytest.mark.parametrize(
+    "shape", [(1, 1), (1, 40), (40, 1), (3, 57), (57, 3), (64, 64), (200, 120), (530, 520)]
+)
+def test_truncated_squared_distance_is_exact_within_reach(shape):
+    """The separable uint8 distance (column pass, then the row pass: on the transpose up to
+    512 x 512 cells, shifting columns above) against scipy's exact EDT, on grids narrower and
+    wider than the reach."""
+    from stereoviz.pipeline.inflation import _truncated_sq_distance
+
+    rng = np.random.default_rng(sum(shape))
+    reach = 13
+    for density in (0.002, 0.03, 0.3):
+        src = rng.random(shape) < density
+        src.flat[rng.integers(src.size)] = True
+        blocked = np.where(src, 0, 255).astype(np.uint8)
+        got = _truncated_sq_distance(blocked, reach).astype(np.int64)
+        want = np.rint(ndi.distance_transform_edt(~src) ** 2).astype(np.int64)
+        near = want <= reach * reach
+        assert got.shape == shape
+        assert np.array_equal(got[near], want[near])
+        assert (got[~near] > reach * reach).all()
