@@ -31,11 +31,11 @@ from typing import Any
 import numpy as np
 
 from stereoviz.errors import ConfigError, ModelError
+from stereoviz.models.detector_eval import IMAGE_SUFFIXES, _dataset_yaml, _rgb, _split_images
 
 METHODS: tuple[str, ...] = ("percentile", "minmax", "entropy")
 #: Ops whose presence means a model is already quantised.
 _QUANT_OPS = {"QuantizeLinear", "DequantizeLinear", "QLinearConv", "ConvInteger", "MatMulInteger"}
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 INSTALL_HINT = "quantisation needs the onnx package: pip install onnx (or the [test] extra)"
 
 
@@ -94,8 +94,6 @@ def _source_images(path: Path, n: int, split: str) -> list[np.ndarray]:
                 "no data.yaml"
             )
     elif path.is_dir() or path.suffix.lower() in (".yaml", ".yml"):
-        from stereoviz.models.detector_eval import _dataset_yaml, _split_images
-
         yaml_path, doc = _dataset_yaml(path)
         files = _split_images(yaml_path, doc, split)
     elif not path.exists():
@@ -131,20 +129,12 @@ def _recording_images(path: Path, n: int) -> list[np.ndarray]:
                 continue
             for image in (frame.stereo.left, frame.stereo.right):
                 if len(out) < n:
-                    out.append(_as_rgb(image.data, f"{path}@{frame.stamp_ns}"))
+                    out.append(_rgb(image.data, f"calibration image {path}@{frame.stamp_ns}"))
             if len(out) >= n:
                 break
     if not out:
         raise ConfigError(f"calibration source {path}: no stereo frames in it")
     return out
-
-
-def _as_rgb(data: np.ndarray, where: str) -> np.ndarray:
-    if data.dtype != np.uint8:
-        raise ConfigError(f"calibration image {where}: expected 8-bit, found {data.dtype}")
-    if data.ndim == 2:
-        return np.repeat(data[:, :, None], 3, axis=2)
-    return np.ascontiguousarray(data[:, :, :3])
 
 
 # --------------------------------------------------------------------------------------------
