@@ -43,6 +43,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="cpu", help="cpu, 0, 0,1 … (default cpu)")
     parser.add_argument("--workers", type=int, default=2, help="data loader workers (default 2)")
     parser.add_argument(
+        "--threads",
+        type=int,
+        metavar="N",
+        help="torch threads when training on the CPU (default: every available core; "
+        "Ultralytics alone would use one fewer)",
+    )
+    parser.add_argument(
         "--project", default="runs/stereoviz-detector", help="folder for Ultralytics' run files"
     )
     parser.add_argument("--name", default="train", help="run name inside --project")
@@ -70,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         device=args.device,
         workers=args.workers,
+        threads=args.threads,
         project=args.project,
         name=args.name,
         opset=args.opset,

@@ -10,6 +10,11 @@ Nothing is downloaded: the network is built from its yaml (``yolov8n.yaml``) wit
 Ultralytics' dataset check and plots start (``Arial.ttf``); ``YOLO_OFFLINE`` and
 ``YOLO_AUTOINSTALL=False`` stop its online checks and pip installs; settings ``sync=False``
 stops its telemetry.
+
+On the CPU Ultralytics trains on ``cpu_count() - 1`` threads (its ``select_device`` sets
+``torch.set_num_threads``), which is one of two cores; :func:`train_detector` gives torch every
+core it may use unless ``threads`` says otherwise (on the 2-core reference machine an epoch at
+imgsz 512 went from 4.2 to 2.2 s per batch of 16).
 """
 
 from __future__ import annotations
@@ -79,6 +84,31 @@ def check_dataset(data_yaml: str | Path) -> dict[str, Any]:
     return doc
 
 
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS reports one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def training_threads(threads: int | None) -> int:
+    """Torch threads for CPU training: ``threads``, or every available core when None."""
+    if threads is None:
+        return available_cores()
+    if threads < 1:
+        raise ConfigError(f"threads: expected >= 1, found {threads}")
+    return int(threads)
+
+
+def _set_cpu_threads(threads: int) -> None:
+    """Make Ultralytics' ``select_device`` set ``threads`` torch threads on the CPU instead of
+    its ``cpu_count() - 1``."""
+    import ultralytics.utils.torch_utils as torch_utils
+
+    torch_utils.NUM_THREADS = threads
+
+
 def _offline_environment(config_dir: Path) -> None:
     """Point Ultralytics at a private config folder with a font, and switch its network off."""
     config_dir.mkdir(parents=True, exist_ok=True)
@@ -114,6 +144,7 @@ def train_detector(
     opset: int | None = 17,
     dynamic: bool = True,
     patience: int = 100,
+    threads: int | None = None,
     extra: dict[str, Any] | None = None,
 ) -> TrainResult:
     """Train ``model`` on ``data_yaml`` and export the best weights to ONNX at ``output``.
@@ -123,10 +154,12 @@ def train_detector(
     ``export_imgsz``: (h, w) of the export (default (imgsz, imgsz)). ``dynamic=True`` exports a
     free batch (so a stereo pair runs as one batch) and free height/width (:class:`Detector`
     then letterboxes to the minimum rectangle, as Ultralytics' predictor does). ``extra``:
-    further Ultralytics train arguments. The class names go into the ONNX metadata and, for
+    further Ultralytics train arguments. ``threads``: torch threads when ``device`` is the CPU
+    (default: every available core). The class names go into the ONNX metadata and, for
     reading without onnxruntime, into ``<output stem>.names.yaml``.
     """
     check_dataset(data_yaml)
+    n_threads = training_threads(threads)
     data_yaml = Path(data_yaml).resolve()
     output = Path(output)
     if output.suffix != ".onnx":
@@ -142,6 +175,8 @@ def train_detector(
     except ImportError as exc:  # torch/torchvision missing or broken
         raise ModelError(f"{INSTALL_HINT} (import failed: {exc})") from None
     SETTINGS.update({"sync": False})
+    if str(device).strip().lower() == "cpu":
+        _set_cpu_threads(n_threads)
 
     net = YOLO(model, task="detect")
     args: dict[str, Any] = dict(

@@ -627,8 +627,11 @@ def test_train_detector_keeps_checkpoint_weights_only_for_a_pt(
     fake.YOLO = FakeYOLO  # type: ignore[attr-defined]
     utils = types.ModuleType("ultralytics.utils")
     utils.SETTINGS = {}  # type: ignore[attr-defined]
+    torch_utils = types.ModuleType("ultralytics.utils.torch_utils")
+    torch_utils.NUM_THREADS = 0  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, "ultralytics", fake)
     monkeypatch.setitem(sys.modules, "ultralytics.utils", utils)
+    monkeypatch.setitem(sys.modules, "ultralytics.utils.torch_utils", torch_utils)
     real = importlib.util.find_spec
     monkeypatch.setattr(
         td.importlib.util, "find_spec", lambda n: object() if n == "ultralytics" else real(n)
@@ -645,3 +648,19 @@ def test_train_detector_keeps_checkpoint_weights_only_for_a_pt(
     assert calls["loaded"] == [model, str(run / "weights" / "best.pt")]
     assert calls["export"]["imgsz"] == (288, 384)  # type: ignore[index]
     assert res.onnx.read_bytes() == b"onnx" and res.names == {0: "cone"}
+    # CPU training gets every available core, not Ultralytics' cpu_count() - 1.
+    assert torch_utils.NUM_THREADS == td.available_cores()  # type: ignore[attr-defined]
+    td.train_detector(data, tmp_path / "out.onnx", model=model, epochs=1, threads=3)
+    assert torch_utils.NUM_THREADS == 3  # type: ignore[attr-defined]
+    torch_utils.NUM_THREADS = 0  # type: ignore[attr-defined]
+    td.train_detector(data, tmp_path / "out.onnx", model=model, epochs=1, device="0")
+    assert torch_utils.NUM_THREADS == 0  # a GPU run leaves the CPU threads alone
+
+
+def test_training_threads():
+    from stereoviz.models import train_detector as td
+
+    assert td.training_threads(None) == td.available_cores() >= 1
+    assert td.training_threads(5) == 5
+    with pytest.raises(ConfigError, match=r"threads: expected >= 1, found 0"):
+        td.training_threads(0)
