@@ -187,20 +187,10 @@ def main() -> int:
         if args.browser:
             from playwright.sync_api import sync_playwright
 
+            from stereoviz.ui.headless import launch_chromium
+
             pw = sync_playwright().start()
-            browser = pw.chromium.launch(
-                executable_path="/usr/bin/chromium",
-                args=[
-                    "--headless=new",
-                    "--no-sandbox",
-                    "--use-angle=swiftshader",
-                    "--enable-unsafe-swiftshader",
-                    "--disable-background-networking",
-                    "--disable-component-update",
-                    "--disable-sync",
-                    "--no-first-run",
-                ],
-            )
+            browser = launch_chromium(pw)
             page = browser.new_page(viewport={"width": 1280, "height": 800})
             tb = time.perf_counter()
             page.goto(app.url)

@@ -21,16 +21,6 @@ from pathlib import Path
 from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless=new",
-    "--no-sandbox",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--no-first-run",
-]
 
 
 def wait_for(cond: Callable[[], Any], timeout: float, what: str) -> Any:
@@ -54,9 +44,12 @@ def main() -> int:
     from playwright.sync_api import sync_playwright
 
     from stereoviz.ui.app import ViewerApp
+    from stereoviz.ui.headless import CHROMIUM, launch_chromium
     from stereoviz.ui.layout import load_layout, shipped_layouts_dir
     from stereoviz.ui.processing import default_pipeline_factory
 
+    if not CHROMIUM.exists():
+        sys.exit(f"screenshot: {CHROMIUM} not found (bash scripts/setup.sh --test installs it)")
     layout = load_layout(args.layout)
     with tempfile.TemporaryDirectory() as exports:
         app = ViewerApp(
@@ -74,7 +67,7 @@ def main() -> int:
             print(f"processed {progress.total} frames in {time.perf_counter() - t0:.1f} s")
             app.seek_time(args.at)
             with sync_playwright() as pw:
-                browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+                browser = launch_chromium(pw)
                 page = browser.new_page(viewport={"width": 1280, "height": 800})
                 page.goto(app.url)
                 page.get_by_text("Time (s)").wait_for(timeout=120_000)
