@@ -15,8 +15,9 @@ detections); AP per class uses Ultralytics' matching and 101-point AP, mAP50 is 
 the classes with true boxes. Recall and precision are at the deployed --conf (0.25); recall
 also for objects at least --min-height px tall. In recordings, true boxes more than
 --max-occlusion hidden or under --min-box px are ignore regions (neither demanded nor
-penalised). Targets: mAP50 >= 0.90; recall >= 0.95 for objects >= 20 px tall, overall, per
-class and for the objects the LiDAR cannot see.
+penalised). Several sources are scored pooled, and each also on its own (mAP50, recall and
+LiDAR-invisible recall per source). Targets: mAP50 >= 0.90; recall >= 0.95 for objects
+>= 20 px tall, overall, per class and for the objects the LiDAR cannot see.
 """
 
 

@@ -315,13 +315,19 @@ class Target:
 
 @dataclass(frozen=True)
 class SourceSummary:
-    """One evaluated source: its path, kind (recording/dataset), images and true boxes."""
+    """One evaluated source: its path, kind (recording/dataset), images and true boxes; with
+    several sources also its own ``map50``, ``recall_tall`` over ``truths_tall`` boxes and
+    LiDAR-invisible recall (None where it has no such boxes or nobody says)."""
 
     path: str
     kind: str
     images: int
     truths: int
     ignored: int
+    map50: float | None = None
+    truths_tall: int | None = None
+    recall_tall: float | None = None
+    lidar_invisible_recall: float | None = None
 
 
 @dataclass(frozen=True)
@@ -369,7 +375,13 @@ class DetectorEvalReport:
             "ap_conf": self.ap_conf,
             "max_occlusion": self.max_occlusion,
             "min_box_px": self.min_box_px,
-            "sources": [s.__dict__ for s in self.sources],
+            "sources": [
+                {
+                    k: (None if isinstance(v, float) and math.isnan(v) else v)
+                    for k, v in s.__dict__.items()
+                }
+                for s in self.sources
+            ],
             "metrics": self.metrics.to_dict(),
             "lidar_invisible": (
                 None
@@ -425,6 +437,20 @@ class DetectorEvalReport:
                          _f(hit / total if total else float("nan")), "", ""))  # fmt: skip
         return rows
 
+    def _source_rows(self) -> list[tuple[str, ...]]:
+        """One row per source when several were scored together (else none)."""
+        if len(self.sources) < 2 or self.sources[0].map50 is None:
+            return []
+        m = self.metrics
+        h = f"{m.min_height_px:g}"
+        rows = [("source", "images", f"GT>={h}px", "mAP50", f"R@{m.conf:g} (>={h}px)",
+                 "R LiDAR-invisible")]  # fmt: skip
+        for s in self.sources:
+            li = s.lidar_invisible_recall
+            rows.append((s.path, str(s.images), str(s.truths_tall), _f(s.map50),
+                         _f(s.recall_tall), "" if li is None else _f(li)))  # fmt: skip
+        return rows
+
     def _target_lines(self) -> list[str]:
         lines = []
         for t in self.targets():
@@ -433,39 +459,54 @@ class DetectorEvalReport:
         return lines
 
     def format(self) -> str:
-        """The plain-text report: header, per-class table, targets."""
-        rows = self._rows()
-        widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-        table = [
-            "  ".join(
-                (cell.ljust(w) if i == 0 else cell.rjust(w))
-                for i, (cell, w) in enumerate(zip(r, widths, strict=True))
-            ).rstrip()
-            for r in rows
-        ]
-        return "\n".join([*self._header(), "", *table, "", "targets:",
+        """The plain-text report: header, per-class table, per-source table, targets."""
+        per_source = _text_table(self._source_rows())
+        return "\n".join([*self._header(), "", *_text_table(self._rows()), "",
+                          *([*per_source, ""] if per_source else []), "targets:",
                           *("  " + x for x in self._target_lines())])  # fmt: skip
 
     def to_markdown(self) -> str:
-        """The report as Markdown (for the README): notes, a table, the targets."""
-        rows = self._rows()
-        md = ["| " + " | ".join(rows[0]) + " |", "|" + "|".join(
-            ":---" if i == 0 else "---:" for i in range(len(rows[0]))) + "|"]  # fmt: skip
-        for r in rows[1:]:
-            bold = r[0] == "all"
-            md.append("| " + " | ".join(f"**{c}**" if bold and c else c for c in r) + " |")
+        """The report as Markdown (for the README): notes, tables, the targets."""
+        per_source = _md_table(self._source_rows())
         return "\n".join(
             [
                 *(f"- {x}" for x in self._header()),
                 "",
-                *md,
+                *_md_table(self._rows()),
                 "",
+                *([*per_source, ""] if per_source else []),
                 "Targets:",
                 "",
                 *(f"- `{x}`" for x in self._target_lines()),
                 "",
             ]  # fmt: skip
         )
+
+
+def _text_table(rows: list[tuple[str, ...]]) -> list[str]:
+    """Aligned plain-text rows: the first column left-aligned, the others right-aligned."""
+    if not rows:
+        return []
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return [
+        "  ".join(
+            (cell.ljust(w) if i == 0 else cell.rjust(w))
+            for i, (cell, w) in enumerate(zip(r, widths, strict=True))
+        ).rstrip()
+        for r in rows
+    ]
+
+
+def _md_table(rows: list[tuple[str, ...]]) -> list[str]:
+    """A Markdown table of ``rows`` (the first is the header); the ``all`` row in bold."""
+    if not rows:
+        return []
+    md = ["| " + " | ".join(rows[0]) + " |", "|" + "|".join(
+        ":---" if i == 0 else "---:" for i in range(len(rows[0]))) + "|"]  # fmt: skip
+    for r in rows[1:]:
+        bold = r[0] == "all"
+        md.append("| " + " | ".join(f"**{c}**" if bold and c else c for c in r) + " |")
+    return md
 
 
 def _f(x: float) -> str:
@@ -537,7 +578,9 @@ def evaluate_detector(
     acc = DetectionAccumulator(method=method)
     summaries = []
     done = 0
+    several = len(kinds) > 1
     for path, kind in kinds:
+        own = DetectionAccumulator(method=method) if several else None
         images: Iterator[LabelledImage]
         if kind == "recording":
             images = recording_images(
@@ -551,18 +594,23 @@ def evaluate_detector(
             results = detector.detect_images([it.image for it in item])
             for it, dets in zip(item, results, strict=True):
                 _add(acc, ids, it, dets)
+                if own is not None:
+                    _add(own, ids, it, dets)
                 n_img += 1
                 n_ign += sum(it.ignore)
                 n_truth += len(it.truth) - sum(it.ignore)
                 done += 1
                 if progress is not None:
                     progress(done)
-        summaries.append(SourceSummary(str(path), kind, n_img, n_truth, n_ign))
+        figures = {}
+        if own is not None:
+            own.names = {i: n for n, i in ids.items()}
+            m, li = _score(own, conf, min_height_px)
+            figures = dict(map50=m.map50, truths_tall=m.truths_tall, recall_tall=m.recall_tall,
+                           lidar_invisible_recall=_ratio(li))  # fmt: skip
+        summaries.append(SourceSummary(str(path), kind, n_img, n_truth, n_ign, **figures))
     acc.names = {i: n for n, i in ids.items()}
-    metrics = acc.metrics(conf=conf, min_height_px=min_height_px)
-    lidar = None
-    if LIDAR_INVISIBLE in acc.flag_names():
-        lidar = acc.recall(conf, min_height_px=min_height_px, flag=LIDAR_INVISIBLE)
+    metrics, lidar = _score(acc, conf, min_height_px)
     return DetectorEvalReport(
         metrics=metrics,
         sources=tuple(summaries),
@@ -572,6 +620,23 @@ def evaluate_detector(
         min_box_px=float(min_box_px),
         lidar_invisible=lidar,
     )
+
+
+def _score(
+    acc: DetectionAccumulator, conf: float, min_height_px: float
+) -> tuple[DetectionMetrics, tuple[int, int] | None]:
+    """The metrics and the (matched, total) LiDAR-invisible boxes (None where no image says)."""
+    metrics = acc.metrics(conf=conf, min_height_px=min_height_px)
+    lidar = None
+    if LIDAR_INVISIBLE in acc.flag_names():
+        lidar = acc.recall(conf, min_height_px=min_height_px, flag=LIDAR_INVISIBLE)
+    return metrics, lidar
+
+
+def _ratio(hit_total: tuple[int, int] | None) -> float | None:
+    if hit_total is None or hit_total[1] == 0:
+        return None
+    return hit_total[0] / hit_total[1]
 
 
 def _batched(items: Iterator[LabelledImage], n: int) -> Iterator[list[LabelledImage]]:

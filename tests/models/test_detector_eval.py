@@ -252,6 +252,46 @@ def test_dataset_scored_with_a_stand_in_detector(tmp_path):
     assert report.sources[0].kind == "dataset"
 
 
+def test_several_sources_get_their_own_figures_beside_the_pooled_ones(recording, tmp_path):
+    yaml_path = write_dataset(tmp_path)
+    found = [Detection(0, "bottle", 0.9, BOTTLE), Detection(2, "smoke", 0.8, SMOKE),
+             Detection(1, "book", 0.7, BOOK)]  # fmt: skip
+    det = Scripted([found] * 4 + [[], []], names={0: "bottle", 1: "book", 2: "smoke"})
+    report = evaluate_detector([recording, yaml_path], detector=det)
+    rec, data = report.sources
+    assert (rec.map50, rec.truths_tall, rec.recall_tall) == (pytest.approx(PERFECT), 8, 1.0)
+    assert rec.lidar_invisible_recall == 1.0
+    assert (data.map50, data.truths_tall, data.recall_tall) == (0.0, 2, 0.0)
+    assert data.lidar_invisible_recall is None  # a dataset does not say what the LiDAR sees
+    m = report.metrics  # pooled: bottle, book, smoke perfect; a and b missed
+    assert m.map50 == pytest.approx(3 * PERFECT / 5)
+    assert (m.truths_tall, m.recall_tall) == (10, 0.8)
+    assert report.lidar_invisible == (4, 4)
+    text = report.format()
+    rows = {x.split()[0]: x.split()[1:] for x in text.splitlines() if x.split()}
+    assert rows["source"] == [
+        "images",
+        "GT>=20px",
+        "mAP50",
+        "R@0.25",
+        "(>=20px)",
+        "R",
+        "LiDAR-invisible",
+    ]
+    assert rows[str(recording)] == ["4", "8", "0.995", "1.000", "1.000"]
+    assert rows[str(yaml_path)] == ["2", "2", "0.000", "0.000"]
+    md = report.to_markdown()
+    assert f"| {recording} | 4 | 8 | 0.995 | 1.000 | 1.000 |" in md
+    assert f"| {yaml_path} | 2 | 2 | 0.000 | 0.000 |  |" in md
+    doc = json.loads(json.dumps(report.to_dict(), allow_nan=False))
+    assert doc["sources"][1]["lidar_invisible_recall"] is None
+    assert doc["sources"][0]["recall_tall"] == 1.0
+    # One source: no per-source table, and its summary carries no figures of its own.
+    single = evaluate_detector([recording], detector=Scripted([found] * 4))
+    assert single.sources[0].map50 is None
+    assert "source" not in {x.split()[0] for x in single.format().splitlines() if x.split()}
+
+
 def test_label_path_is_ultralytics_img2label():
     assert _label_path(Path("/d/images/val/x.jpg")) == Path("/d/labels/val/x.txt")
     assert _label_path(Path("/images/d/images/x.png")) == Path("/images/d/labels/x.txt")
