@@ -30,18 +30,23 @@ from stereoviz.pipeline.detection_metrics import box_iou
 FLOOR_CONF = 0.01  # the lowest score looked at for "under CONF"
 
 
+def near(truth: tuple[float, ...], dets: list, min_iou: float) -> list:
+    """The detections whose box overlaps ``truth`` with IoU >= ``min_iou``."""
+    if not dets:
+        return []
+    iou = box_iou(np.array([truth]), np.array([d.box for d in dets]))[0]
+    return [d for d, v in zip(dets, iou, strict=True) if v >= min_iou]
+
+
 def bucket(truth: tuple[float, ...], dets: list, cls: str, conf: float) -> str:
     """The bucket of one true box of class ``cls`` among one image's detections."""
-    if not dets:
-        return "nothing"
-    iou = box_iou(np.array([truth]), np.array([d.box for d in dets]))[0]
-    near = [d for d, v in zip(dets, iou, strict=True) if v >= 0.5]
-    if any(d.class_name == cls and d.score >= conf for d in near):
+    near_dets = near(truth, dets, 0.5)
+    if any(d.class_name == cls and d.score >= conf for d in near_dets):
         return "found"
-    other = [d for d in near if d.class_name != cls and d.score >= conf]
+    other = [d for d in near_dets if d.class_name != cls and d.score >= conf]
     if other:
         return "as " + max(other, key=lambda d: d.score).class_name
-    if any(d.class_name == cls for d in near):
+    if any(d.class_name == cls for d in near_dets):
         return f"under {conf:g}"
     return "nothing"
 
@@ -49,11 +54,7 @@ def bucket(truth: tuple[float, ...], dets: list, cls: str, conf: float) -> str:
 def draw_miss(image: np.ndarray, truth: tuple[float, ...], dets: list, label: str) -> np.ndarray:
     """``image`` (RGB) as BGR with the true box (green, ``label``) and detections near it (red)."""
     out = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
-    near = []
-    if dets:
-        iou = box_iou(np.array([truth]), np.array([d.box for d in dets]))[0]
-        near = [d for d, v in zip(dets, iou, strict=True) if v >= 0.1]
-    for d in near:
+    for d in near(truth, dets, 0.1):
         x1, y1, x2, y2 = (int(round(v)) for v in d.box)
         cv2.rectangle(out, (x1, y1), (x2, y2), (0, 0, 255), 1)
         cv2.putText(out, f"{d.class_name} {d.score:.2f}", (x1, y2 + 12),
