@@ -27,7 +27,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--model",
         default="yolov8n.yaml",
         help="Ultralytics model yaml, trained from scratch (default yolov8n.yaml), or a .pt "
-        "checkpoint to continue training from (fine-tuning)",
+        "checkpoint or detect ONNX export (the shipped stereoviz/assets/detector.onnx, say) "
+        "to continue training from (fine-tuning)",
+    )
+    parser.add_argument(
+        "--arch",
+        default="yolov8n.yaml",
+        metavar="YAML",
+        help="the architecture an ONNX --model was exported from (default yolov8n.yaml)",
     )
     parser.add_argument("--imgsz", type=int, default=640, help="training size (default 640)")
     parser.add_argument(
@@ -82,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
         name=args.name,
         opset=args.opset,
         dynamic=not args.static,
+        arch=args.arch,
     )
     print(f"model: {result.onnx}")
     print(f"names: {result.names_file} ({len(result.names)} classes)")

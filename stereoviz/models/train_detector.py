@@ -26,6 +26,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from stereoviz.errors import ConfigError, ModelError
 
 INSTALL_HINT = (
@@ -145,16 +147,20 @@ def train_detector(
     dynamic: bool = True,
     patience: int = 100,
     threads: int | None = None,
+    arch: str = "yolov8n.yaml",
     extra: dict[str, Any] | None = None,
 ) -> TrainResult:
     """Train ``model`` on ``data_yaml`` and export the best weights to ONNX at ``output``.
 
-    ``model``: an Ultralytics model yaml (built from scratch, nothing downloaded) or a ``.pt``
-    checkpoint whose weights training starts from. ``imgsz``: square training size;
+    ``model``: an Ultralytics model yaml (built from scratch, nothing downloaded), a ``.pt``
+    checkpoint whose weights training starts from, or a detect ONNX export of ``arch`` (such
+    as the shipped INT8 ``detector.onnx``), rebuilt first into ``<project>/<name>.from-onnx.pt``
+    by :func:`checkpoint_from_onnx`. ``imgsz``: square training size;
     ``export_imgsz``: (h, w) of the export (default (imgsz, imgsz)). ``dynamic=True`` exports a
     free batch (so a stereo pair runs as one batch) and free height/width (:class:`Detector`
     then letterboxes to the minimum rectangle, as Ultralytics' predictor does). ``extra``:
-    further Ultralytics train arguments. ``threads``: torch threads when ``device`` is the CPU
+    further Ultralytics train arguments. ``arch``: the model yaml an ONNX ``model`` was
+    exported from. ``threads``: torch threads when ``device`` is the CPU
     (default: every available core). The class names go into the ONNX metadata and, for
     reading without onnxruntime, into ``<output stem>.names.yaml``.
     """
@@ -164,6 +170,8 @@ def train_detector(
     output = Path(output)
     if output.suffix != ".onnx":
         raise ConfigError(f"output {output}: expected a .onnx path")
+    if str(model).lower().endswith(".onnx") and not Path(model).is_file():
+        raise ConfigError(f"model {model}: not found")
     if importlib.util.find_spec("ultralytics") is None:
         raise ModelError(INSTALL_HINT)
     project = Path(project).resolve()
@@ -178,6 +186,12 @@ def train_detector(
     if str(device).strip().lower() == "cpu":
         _set_cpu_threads(n_threads)
 
+    if str(model).lower().endswith(".onnx"):
+        model = str(
+            checkpoint_from_onnx(
+                model, project / f"{name}.from-onnx.pt", data_yaml, arch=arch, imgsz=imgsz
+            )
+        )
     net = YOLO(model, task="detect")
     args: dict[str, Any] = dict(
         data=str(data_yaml),
@@ -233,3 +247,135 @@ def train_detector(
         encoding="utf-8",
     )
     return TrainResult(output, names_file, weights, run_dir, names, metrics)
+
+
+def checkpoint_from_onnx(
+    onnx_path: str | Path,
+    output: str | Path,
+    data_yaml: str | Path,
+    *,
+    arch: str = "yolov8n.yaml",
+    imgsz: int = 640,
+    images: int = 64,
+    batch: int = 8,
+) -> Path:
+    """Rebuild a trainable Ultralytics checkpoint (``.pt``) from a detect ONNX export.
+
+    For a model that exists only as ONNX, such as the shipped ``detector.onnx`` (an INT8 copy):
+    the convolution weights are read back (dequantised) with
+    :func:`stereoviz.models.onnx_weights.read_export` into ``arch`` built with the export's
+    classes. The export has each batch norm folded into its convolution; each is given back a
+    batch norm whose running statistics are those of that convolution's output over ``images``
+    training images of ``data_yaml`` (letterboxed to ``imgsz``), so the rebuilt network computes
+    what the export computes in inference and sees batches with the statistics it expects in
+    training (:func:`~stereoviz.models.onnx_weights.batchnorm_for`). Raises
+    :class:`~stereoviz.errors.ModelError` when the export's convolutions do not match ``arch``,
+    or when the rebuilt network's outputs differ from the fused weights'.
+    """
+    import copy
+
+    check_dataset(data_yaml)
+    if importlib.util.find_spec("ultralytics") is None:
+        raise ModelError(INSTALL_HINT)
+    from stereoviz.models.onnx_weights import batchnorm_for, read_export
+    from stereoviz.models.quantize import calibration_images
+    from stereoviz.pipeline import detect_decode as dd
+
+    onnx_path = Path(onnx_path)
+    export = read_export(onnx_path)
+    if not export.names:
+        raise ModelError(f"{onnx_path}: no class names in its metadata (not an Ultralytics export)")
+    _offline_environment(Path(output).resolve().parent / ".ultralytics")
+    try:
+        import torch
+        from ultralytics.nn.modules import Conv
+        from ultralytics.nn.tasks import DetectionModel
+    except ImportError as exc:
+        raise ModelError(f"{INSTALL_HINT} (import failed: {exc})") from None
+
+    model = DetectionModel(arch, nc=len(export.names), verbose=False)
+    fused = copy.deepcopy(model).fuse(verbose=False)
+    expected = {k: tuple(v.shape) for k, v in fused.state_dict().items()}
+    found = {k: tuple(v.shape) for k, v in export.weights.items()}
+    if expected != found:
+        missing = sorted(set(expected) - set(found))[:3]
+        extra = sorted(set(found) - set(expected))[:3]
+        shapes = [k for k in set(expected) & set(found) if expected[k] != found[k]][:3]
+        raise ModelError(
+            f"{onnx_path}: its convolutions do not match {arch} with {len(export.names)} classes "
+            f"({len(found)} tensors against {len(expected)}; missing {missing}, unexpected "
+            f"{extra}, other shapes {shapes})"
+        )
+    fused.load_state_dict({k: torch.from_numpy(v) for k, v in export.weights.items()})
+    fused.eval()
+
+    # Per-channel mean and variance of each fused convolution's output before its bias.
+    convs = {
+        name: m.conv
+        for name, m in fused.named_modules()
+        if isinstance(m, Conv) and not hasattr(m, "bn")
+    }
+    sums: dict[str, list[Any]] = {}
+
+    def hook(name: str):  # noqa: ANN202 - a torch forward hook
+        def record(_module: Any, _inputs: Any, out: Any) -> None:
+            z = (out - _module.bias.view(1, -1, 1, 1)).double()
+            acc = sums.setdefault(name, [0, 0.0, 0.0])
+            acc[0] += z.shape[0] * z.shape[2] * z.shape[3]
+            acc[1] = acc[1] + z.sum(dim=(0, 2, 3))
+            acc[2] = acc[2] + (z * z).sum(dim=(0, 2, 3))
+
+        return record
+
+    handles = [conv.register_forward_hook(hook(name)) for name, conv in convs.items()]
+    pictures = [dd.letterbox(im, imgsz)[0] for im in calibration_images([data_yaml], images)]
+    tensors = [
+        torch.from_numpy(dd.to_input_tensor(pictures[i : i + batch]))
+        for i in range(0, len(pictures), batch)
+    ]
+    with torch.no_grad():
+        reference = [fused(t)[0] for t in tensors]
+    for h in handles:
+        h.remove()
+
+    state = {k: torch.from_numpy(v) for k, v in export.weights.items()}
+    modules = dict(model.named_modules())
+    for name in convs:
+        n, s1, s2 = sums[name]
+        mean = (s1 / n).numpy()
+        var = np.maximum((s2 / n).numpy() - mean * mean, 0.0)
+        bn = modules[name].bn
+        params = batchnorm_for(export.weights[f"{name}.conv.bias"], mean, var, bn.eps)
+        del state[f"{name}.conv.bias"]
+        for key, value in params.items():
+            state[f"{name}.bn.{key}"] = torch.from_numpy(value)
+        state[f"{name}.bn.num_batches_tracked"] = torch.tensor(0)
+    model.load_state_dict(state)
+    model.eval()
+    with torch.no_grad():
+        err = max(
+            float((model(t)[0] - r).abs().max()) for t, r in zip(tensors, reference, strict=True)
+        )
+        scale = max(float(r.abs().max()) for r in reference)
+    if not err <= 1e-3 * max(scale, 1.0):
+        raise ModelError(
+            f"{onnx_path}: the rebuilt network's outputs differ from the export's weights by "
+            f"{err:.3g} (of {scale:.3g})"
+        )
+    model.names = dict(export.names)
+    output = Path(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(
+        {
+            "epoch": -1,
+            "best_fitness": None,
+            "model": model,
+            "ema": None,
+            "updates": None,
+            "optimizer": None,
+            "train_args": {"imgsz": imgsz},
+            "from_onnx": str(onnx_path),
+        },
+        output,
+    )
+    return output

@@ -577,6 +577,8 @@ def test_train_without_ultralytics_says_how_to_install(tmp_path: Path, monkeypat
         td.train_detector(data, tmp_path / "out.onnx", epochs=1)
     with pytest.raises(ConfigError, match=r"output .*out.pt: expected a .onnx path"):
         td.train_detector(data, tmp_path / "out.pt")
+    with pytest.raises(ConfigError, match=r"model .*gone.onnx: not found"):
+        td.train_detector(data, tmp_path / "out.onnx", model=str(tmp_path / "gone.onnx"))
 
 
 def test_commands_import_nothing_heavy():
@@ -589,12 +591,15 @@ def test_commands_import_nothing_heavy():
     assert out.stdout.strip() == "[]", out.stderr
 
 
-@pytest.mark.parametrize(("model", "pretrained"), [("yolov8n.yaml", False), ("last.pt", True)])
+@pytest.mark.parametrize(
+    ("model", "pretrained"), [("yolov8n.yaml", False), ("last.pt", True), ("shipped.onnx", True)]
+)
 def test_train_detector_keeps_checkpoint_weights_only_for_a_pt(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, model: str, pretrained: bool
 ):
     """A yaml trains from fresh weights; a .pt continues from its weights (Ultralytics 8.4
-    drops a checkpoint's weights when ``pretrained`` is False)."""
+    drops a checkpoint's weights when ``pretrained`` is False); an ONNX export is rebuilt into
+    a .pt first and continues from that."""
     import importlib.util
     import types
 
@@ -637,6 +642,16 @@ def test_train_detector_keeps_checkpoint_weights_only_for_a_pt(
         td.importlib.util, "find_spec", lambda n: object() if n == "ultralytics" else real(n)
     )
     monkeypatch.setattr(td, "_offline_environment", lambda config_dir: None)  # needs matplotlib
+    rebuilt = tmp_path / "p" / "train.from-onnx.pt"
+
+    def fake_rebuild(onnx_path: object, output: Path, data_yaml: object, **kw: object) -> Path:
+        calls["rebuilt"] = (onnx_path, output, kw)
+        return output
+
+    monkeypatch.setattr(td, "checkpoint_from_onnx", fake_rebuild)
+    if model.endswith(".onnx"):
+        model = str(tmp_path / model)
+        Path(model).write_bytes(b"onnx")
     data = write_yolo_dataset(tmp_path / "d")
     res = td.train_detector(
         data, tmp_path / "out.onnx", model=model, epochs=1, project=tmp_path / "p",
@@ -645,7 +660,12 @@ def test_train_detector_keeps_checkpoint_weights_only_for_a_pt(
     train = calls["train"]
     assert isinstance(train, dict)
     assert train["pretrained"] is pretrained
-    assert calls["loaded"] == [model, str(run / "weights" / "best.pt")]
+    if model.endswith(".onnx"):
+        assert calls["rebuilt"] == (model, rebuilt, {"arch": "yolov8n.yaml", "imgsz": 640})
+        assert calls["loaded"] == [str(rebuilt), str(run / "weights" / "best.pt")]
+    else:
+        assert "rebuilt" not in calls
+        assert calls["loaded"] == [model, str(run / "weights" / "best.pt")]
     assert calls["export"]["imgsz"] == (288, 384)  # type: ignore[index]
     assert res.onnx.read_bytes() == b"onnx" and res.names == {0: "cone"}
     # CPU training gets every available core, not Ultralytics' cpu_count() - 1.
