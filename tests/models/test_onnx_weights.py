@@ -227,3 +227,40 @@ def test_checkpoint_from_onnx_rebuilds_the_shipped_detector(tmp_path: Path):
 
     with pytest.raises(ModelError, match=r"do not match yolov8s.yaml with 11 classes"):
         checkpoint_from_onnx(default_model_path(), tmp_path / "s.pt", data, arch="yolov8s.yaml")
+
+
+def test_train_detector_fine_tunes_the_shipped_detector_on_other_classes(tmp_path: Path):
+    """With the training extra installed: one short epoch from the shipped ONNX on a two-class
+    dataset exports a two-class model whose backbone is still the shipped one."""
+    pytest.importorskip("ultralytics", reason="training extra (Ultralytics, torch) not installed")
+    import cv2
+    import torch
+
+    from stereoviz.models.detector import Detector
+    from stereoviz.models.quantize import calibration_images
+    from stereoviz.models.train_detector import train_detector
+
+    repo = Path(__file__).resolve().parents[2]
+    frames = calibration_images([repo / "recordings" / "default.mcap"], 4)
+    for split in ("train", "val"):
+        (tmp_path / "images" / split).mkdir(parents=True)
+        (tmp_path / "labels" / split).mkdir(parents=True)
+        for i, rgb in enumerate(frames):
+            cv2.imwrite(str(tmp_path / "images" / split / f"{i}.jpg"), rgb[:, :, ::-1])
+            (tmp_path / "labels" / split / f"{i}.txt").write_text(f"{i % 2} 0.5 0.6 0.2 0.3\n")
+    data = tmp_path / "data.yaml"
+    data.write_text(f"path: {tmp_path}\ntrain: images/train\nval: images/val\nnames: [cone, cart]")
+
+    res = train_detector(
+        data, tmp_path / "mine.onnx", model=str(default_model_path()), imgsz=128, epochs=1,
+        batch=4, workers=0, project=tmp_path / "runs", name="ft",
+    )  # fmt: skip
+    assert res.names == {0: "cone", 1: "cart"}
+    assert Detector(res.onnx).names == {0: "cone", 1: "cart"}
+    start = torch.load(tmp_path / "runs" / "ft.from-onnx.pt", weights_only=False)["model"]
+    end = torch.load(res.weights, weights_only=False)
+    end = (end.get("ema") or end["model"]).float().state_dict()
+    w0, w1 = start.state_dict()["model.0.conv.weight"], end["model.0.conv.weight"]
+    # One epoch of four images moves the first layer by a sliver; fresh weights would not be near.
+    assert float((w1 - w0).norm() / w0.norm()) < 0.05
+    assert end["model.22.cv3.0.2.weight"].shape[0] == 2
