@@ -190,22 +190,12 @@ def test_checkpoint_from_onnx_rebuilds_the_shipped_detector(tmp_path: Path):
     """With the training extra installed: the rebuilt checkpoint, run by Ultralytics, finds what
     the shipped INT8 export finds on frames of the shipped recording."""
     pytest.importorskip("ultralytics", reason="training extra (Ultralytics, torch) not installed")
-    import cv2
     from ultralytics import YOLO
 
     from stereoviz.models.detector import Detector
-    from stereoviz.models.quantize import calibration_images
     from stereoviz.models.train_detector import checkpoint_from_onnx
 
-    repo = Path(__file__).resolve().parents[2]
-    frames = calibration_images([repo / "recordings" / "default.mcap"], 6)
-    for split in ("train", "val"):
-        (tmp_path / "images" / split).mkdir(parents=True)
-        (tmp_path / "labels" / split).mkdir(parents=True)
-    for i, rgb in enumerate(frames):
-        cv2.imwrite(str(tmp_path / "images" / "train" / f"{i}.jpg"), rgb[:, :, ::-1])
-    data = tmp_path / "data.yaml"
-    data.write_text(f"path: {tmp_path}\ntrain: images/train\nval: images/val\nnames: [a]\n")
+    data, frames = _recording_dataset(tmp_path, 6, ["a"])
 
     pt = checkpoint_from_onnx(default_model_path(), tmp_path / "rebuilt.pt", data, imgsz=512)
     net = YOLO(str(pt), task="detect")
@@ -233,23 +223,12 @@ def test_train_detector_fine_tunes_the_shipped_detector_on_other_classes(tmp_pat
     """With the training extra installed: one short epoch from the shipped ONNX on a two-class
     dataset exports a two-class model whose backbone is still the shipped one."""
     pytest.importorskip("ultralytics", reason="training extra (Ultralytics, torch) not installed")
-    import cv2
     import torch
 
     from stereoviz.models.detector import Detector
-    from stereoviz.models.quantize import calibration_images
     from stereoviz.models.train_detector import train_detector
 
-    repo = Path(__file__).resolve().parents[2]
-    frames = calibration_images([repo / "recordings" / "default.mcap"], 4)
-    for split in ("train", "val"):
-        (tmp_path / "images" / split).mkdir(parents=True)
-        (tmp_path / "labels" / split).mkdir(parents=True)
-        for i, rgb in enumerate(frames):
-            cv2.imwrite(str(tmp_path / "images" / split / f"{i}.jpg"), rgb[:, :, ::-1])
-            (tmp_path / "labels" / split / f"{i}.txt").write_text(f"{i % 2} 0.5 0.6 0.2 0.3\n")
-    data = tmp_path / "data.yaml"
-    data.write_text(f"path: {tmp_path}\ntrain: images/train\nval: images/val\nnames: [cone, cart]")
+    data, _ = _recording_dataset(tmp_path, 4, ["cone", "cart"])
 
     res = train_detector(
         data, tmp_path / "mine.onnx", model=str(default_model_path()), imgsz=128, epochs=1,
@@ -264,3 +243,24 @@ def test_train_detector_fine_tunes_the_shipped_detector_on_other_classes(tmp_pat
     # One epoch of four images moves the first layer by a sliver; fresh weights would not be near.
     assert float((w1 - w0).norm() / w0.norm()) < 0.05
     assert end["model.22.cv3.0.2.weight"].shape[0] == 2
+
+
+def _recording_dataset(root: Path, n: int, names: list[str]) -> tuple[Path, list[np.ndarray]]:
+    """A YOLO dataset of ``n`` frames of the shipped recording, the same in train and val, each
+    labelled with one box of class ``i % len(names)``. Returns data.yaml and the RGB frames."""
+    import cv2
+
+    from stereoviz.models.quantize import calibration_images
+
+    repo = Path(__file__).resolve().parents[2]
+    frames = calibration_images([repo / "recordings" / "default.mcap"], n)
+    for split in ("train", "val"):
+        (root / "images" / split).mkdir(parents=True)
+        (root / "labels" / split).mkdir(parents=True)
+        for i, rgb in enumerate(frames):
+            cv2.imwrite(str(root / "images" / split / f"{i}.jpg"), rgb[:, :, ::-1])
+            label = f"{i % len(names)} 0.5 0.6 0.2 0.3\n"
+            (root / "labels" / split / f"{i}.txt").write_text(label)
+    data = root / "data.yaml"
+    data.write_text(f"path: {root}\ntrain: images/train\nval: images/val\nnames: {names}\n")
+    return data, frames
