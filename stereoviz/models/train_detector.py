@@ -26,8 +26,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from stereoviz.errors import ConfigError, ModelError
 
 INSTALL_HINT = (
@@ -342,10 +340,12 @@ def checkpoint_from_onnx(
     modules = dict(model.named_modules())
     for name in convs:
         n, s1, s2 = sums[name]
-        mean = (s1 / n).numpy()
-        var = np.maximum((s2 / n).numpy() - mean * mean, 0.0)
+        mean = s1 / n
+        var = (s2 / n - mean * mean).clamp(min=0.0)
         bn = modules[name].bn
-        params = batchnorm_for(export.weights[f"{name}.conv.bias"], mean, var, bn.eps)
+        params = batchnorm_for(
+            export.weights[f"{name}.conv.bias"], mean.numpy(), var.numpy(), bn.eps
+        )
         del state[f"{name}.conv.bias"]
         for key, value in params.items():
             state[f"{name}.bn.{key}"] = torch.from_numpy(value)
