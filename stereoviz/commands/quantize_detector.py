@@ -46,6 +46,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="percentile",
         help="activation range from the calibration histograms (default percentile)",
     )
+    parser.add_argument(
+        "--reduce-range",
+        action="store_true",
+        help="7-bit weights: no saturation in the U8S8 kernels of x86 CPUs without VNNI "
+        "(AVX2 or AVX-512 alone); see docs/detector.md",
+    )
     parser.add_argument("--split", default="train", help="dataset split to take (default train)")
 
 
@@ -54,9 +60,15 @@ def run(args: argparse.Namespace) -> int:
     from stereoviz.models.quantize import calibration_images, quantize_detector
 
     images = calibration_images(args.calibration, args.images, split=args.split)
-    print(f"calibrating on {len(images)} images ({args.method}) …", flush=True)
+    bits = ", 7-bit weights" if args.reduce_range else ""
+    print(f"calibrating on {len(images)} images ({args.method}{bits}) …", flush=True)
     result = quantize_detector(
-        args.model, args.output, images, imgsz=imgsz_arg(args.imgsz), method=args.method
+        args.model,
+        args.output,
+        images,
+        imgsz=imgsz_arg(args.imgsz),
+        method=args.method,
+        reduce_range=args.reduce_range,
     )
     h, w = result.input_size
     print(

@@ -43,7 +43,8 @@ INSTALL_HINT = "quantisation needs the onnx package: pip install onnx (or the [t
 class QuantizeResult:
     """``path``: the INT8 model written; ``input_size``: the (h, w) it was calibrated at and
     will run at by default; ``images``: calibration images used; ``excluded``: nodes kept in
-    float (the head's decoding); ``seconds``: wall time of the calibration and conversion."""
+    float (the head's decoding); ``seconds``: wall time of the calibration and conversion;
+    ``reduce_range``: whether the weights are 7-bit."""
 
     path: Path
     input_size: tuple[int, int]
@@ -52,6 +53,7 @@ class QuantizeResult:
     excluded: int
     seconds: float
     size_bytes: int
+    reduce_range: bool = False
 
 
 # --------------------------------------------------------------------------------------------
@@ -193,6 +195,7 @@ def quantize_detector(
     *,
     imgsz: int | tuple[int, int] | None = None,
     method: str = "percentile",
+    reduce_range: bool = False,
 ) -> QuantizeResult:
     """Write an INT8 copy of the float detect export ``model`` to ``output``.
 
@@ -200,7 +203,10 @@ def quantize_detector(
     :func:`calibration_images`), letterboxed exactly as :class:`Detector` letterboxes them at
     ``imgsz`` (default: the export's own). ``method``: how activation ranges are chosen from
     them: ``percentile`` (99.999 % of each histogram, the default: it ignores the rare outliers
-    that widen a min/max range), ``minmax`` or ``entropy``. The output is written atomically.
+    that widen a min/max range), ``minmax`` or ``entropy``. ``reduce_range``: 7-bit weights
+    (−64…64), so that x86 CPUs without VNNI (AVX2 or AVX-512 alone), whose U8S8 kernels add
+    pairs of u8 × s8 products in 16 bits (``vpmaddubsw``), cannot saturate. The output is
+    written atomically.
     """
     try:
         import onnx
@@ -262,16 +268,18 @@ def quantize_detector(
                 activation_type=QuantType.QUInt8,
                 weight_type=QuantType.QInt8,
                 nodes_to_exclude=excluded,
+                reduce_range=reduce_range,
                 calibrate_method=methods[method],
                 extra_options={"ActivationSymmetric": False, "CalibMovingAverage": True},
             )
         q = onnx.load(str(raw))
+        bits = " (7-bit, reduce_range)" if reduce_range else ""
         _set_metadata(
             q,
             imgsz=f"[{input_size[0]}, {input_size[1]}]",
             quantization=(
                 f"int8 QDQ by onnxruntime static quantisation: U8 activations, S8 per-channel "
-                f"weights, {method} calibration on {len(images)} images at "
+                f"weights{bits}, {method} calibration on {len(images)} images at "
                 f"{input_size[0]}x{input_size[1]}; head decoding in float"
             ),
         )
@@ -288,6 +296,7 @@ def quantize_detector(
         images=len(images),
         method=method,
         excluded=len(excluded),
+        reduce_range=reduce_range,
         seconds=time.perf_counter() - t0,
         size_bytes=out.stat().st_size,
     )
