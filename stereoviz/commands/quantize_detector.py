@@ -47,10 +47,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="activation range from the calibration histograms (default percentile)",
     )
     parser.add_argument(
-        "--reduce-range",
+        "--full-range",
         action="store_true",
-        help="7-bit weights: no saturation in the U8S8 kernels of x86 CPUs without VNNI "
-        "(AVX2 or AVX-512 alone); see docs/detector.md",
+        help="8-bit weights instead of the default 7: only for CPUs whose U8S8 sums are exact "
+        "(x86 with VNNI, ARM); x86 CPUs without VNNI saturate on them (docs/detector.md)",
     )
     parser.add_argument("--split", default="train", help="dataset split to take (default train)")
 
@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     from stereoviz.models.quantize import calibration_images, quantize_detector
 
     images = calibration_images(args.calibration, args.images, split=args.split)
-    bits = ", 7-bit weights" if args.reduce_range else ""
+    bits = ", 8-bit weights" if args.full_range else ""
     print(f"calibrating on {len(images)} images ({args.method}{bits}) …", flush=True)
     result = quantize_detector(
         args.model,
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
         images,
         imgsz=imgsz_arg(args.imgsz),
         method=args.method,
-        reduce_range=args.reduce_range,
+        reduce_range=not args.full_range,
     )
     h, w = result.input_size
     print(

@@ -1,7 +1,8 @@
 """Static INT8 quantisation of a YOLO detect export, for the 2-core CPUs stereoviz runs on.
 
 onnxruntime's static quantiser in QDQ form: weights signed 8-bit per output channel, activations
-unsigned 8-bit (the U8S8 pair that onnxruntime's x86 kernels, VNNI included, run fastest), the
+unsigned 8-bit (the U8S8 pair that onnxruntime's x86 kernels, VNNI included, run fastest; the
+weights kept to 7 bits by default, as x86 CPUs without VNNI saturate on full-range ones), the
 activation ranges calibrated on real frames at the input size the model will run at. The detect
 head's decoding (DFL softmax, anchor grid, box arithmetic, class sigmoid) stays in float: it is
 cheap and a box is only as exact as those last steps; the head's box and class branches are
@@ -53,7 +54,7 @@ class QuantizeResult:
     excluded: int
     seconds: float
     size_bytes: int
-    reduce_range: bool = False
+    reduce_range: bool = True
 
 
 # --------------------------------------------------------------------------------------------
@@ -195,7 +196,7 @@ def quantize_detector(
     *,
     imgsz: int | tuple[int, int] | None = None,
     method: str = "percentile",
-    reduce_range: bool = False,
+    reduce_range: bool = True,
 ) -> QuantizeResult:
     """Write an INT8 copy of the float detect export ``model`` to ``output``.
 
@@ -203,10 +204,11 @@ def quantize_detector(
     :func:`calibration_images`), letterboxed exactly as :class:`Detector` letterboxes them at
     ``imgsz`` (default: the export's own). ``method``: how activation ranges are chosen from
     them: ``percentile`` (99.999 % of each histogram, the default: it ignores the rare outliers
-    that widen a min/max range), ``minmax`` or ``entropy``. ``reduce_range``: 7-bit weights
-    (−64…64), so that x86 CPUs without VNNI (AVX2 or AVX-512 alone), whose U8S8 kernels add
-    pairs of u8 × s8 products in 16 bits (``vpmaddubsw``), cannot saturate. The output is
-    written atomically.
+    that widen a min/max range), ``minmax`` or ``entropy``. ``reduce_range`` (the default): 7-bit
+    weights (−64…64), so that x86 CPUs without VNNI (AVX2 or AVX-512 alone), whose U8S8 kernels
+    add pairs of u8 × s8 products in 16 bits (``vpmaddubsw``), cannot saturate; ``False`` uses
+    all 8 bits, for models that will only run where those sums are exact (VNNI, ARM). The
+    output is written atomically.
     """
     try:
         import onnx

@@ -120,22 +120,22 @@ def _conv_weight_codes(path: Path) -> np.ndarray:
     return np.concatenate(codes)
 
 
-def test_reduce_range_keeps_weights_to_7_bits(quantised, tmp_path: Path):
-    """``reduce_range``: weight codes in -64..64, so a u8 × s8 pair sum fits 16 bits
-    (255 · 64 · 2 < 32768, the AVX2 kernels' vpmaddubsw); the default uses the full range."""
-    path, _ = quantised
-    full = _conv_weight_codes(path)
-    assert full.dtype == np.int8 and np.abs(full.astype(int)).max() == 127
-    out = tmp_path / "rr.onnx"
-    result = qm.quantize_detector(TINY, out, _images(24), imgsz=(192, 256), reduce_range=True)
-    codes = _conv_weight_codes(out).astype(int)
+def test_weights_are_7_bit_unless_full_range(quantised, tmp_path: Path):
+    """By default weight codes lie in -64..64, so a u8 × s8 pair sum fits 16 bits
+    (255 · 64 · 2 < 32768, the AVX2 kernels' vpmaddubsw); ``reduce_range=False`` uses all 8."""
+    path, result = quantised
+    codes = _conv_weight_codes(path).astype(int)
     assert result.reduce_range and codes.min() >= -64 and codes.max() <= 64
     assert codes.max() - codes.min() >= 120  # the 7 bits are used, not fewer
-    note = Detector(out).metadata["quantization"]
+    note = Detector(path).metadata["quantization"]
     assert "S8 per-channel weights (7-bit, reduce_range)" in note
-    assert "7-bit" not in Detector(path).metadata["quantization"]
-    # The outputs still follow the 8-bit model's.
-    a8, a7 = Detector(path), Detector(out)
+    out = tmp_path / "full.onnx"
+    full = qm.quantize_detector(TINY, out, _images(24), imgsz=(192, 256), reduce_range=False)
+    assert not full.reduce_range
+    assert np.abs(_conv_weight_codes(out).astype(int)).max() == 127
+    assert "7-bit" not in Detector(out).metadata["quantization"]
+    # The 7-bit model's outputs follow the 8-bit model's.
+    a7, a8 = Detector(path), Detector(out)
     tensor = a8._preprocess(_images(1, seed=3), reuse=False)[0]
     x8 = a8._infer(a8._sessions[0], tensor)[0]
     x7 = a7._infer(a7._sessions[0], tensor)[0]
@@ -255,15 +255,15 @@ def test_cli_quantizes_and_reports(tmp_path: Path):
     out = tmp_path / "out" / "int8.onnx"
     res = run_cli(
         "quantize-detector", str(TINY), str(tmp_path / "frames"), "-o", str(out),
-        "--images", "6", "--imgsz", "160", "224", "--method", "minmax", "--reduce-range",
+        "--images", "6", "--imgsz", "160", "224", "--method", "minmax", "--full-range",
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
-    assert "calibrating on 6 images (minmax, 7-bit weights)" in res.stdout
+    assert "calibrating on 6 images (minmax, 8-bit weights)" in res.stdout
     assert f"wrote {out}" in res.stdout and "input 160x224" in res.stdout
     assert "Number of histogram bins" not in res.stdout  # onnxruntime's chatter is hidden
     det = Detector(out)
     assert "minmax calibration on 6 images at 160x224" in det.metadata["quantization"]
-    assert "7-bit" in det.metadata["quantization"]
+    assert "7-bit" not in det.metadata["quantization"]
     assert det.names == {0: "red", 1: "green", 2: "blue"}
     bad = run_cli("quantize-detector", str(TINY), str(tmp_path / "none"), "-o", str(out))
     assert bad.returncode == 1 and "none: not found" in bad.stderr
