@@ -1,0 +1,42 @@
+"""scripts/int8_exact.py: sessions run the QDQ graph unoptimised (exact integer arithmetic up to
+float rounding), and the shipped model still finds a shipped frame's objects that way."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import onnxruntime as ort
+
+from stereoviz.models.detector import Detector
+from stereoviz.models.detector_eval import recording_images
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _benchmarks import REPO, load_script  # noqa: E402
+
+DEFAULT = REPO / "recordings" / "default.mcap"
+
+
+def _iou(a, b) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+
+
+def test_sessions_run_unoptimised_and_find_the_same_objects(monkeypatch):
+    mod = load_script("int8_exact")
+    frame = next(iter(recording_images(DEFAULT, every=1, max_frames=1)))
+    fused = Detector(mode="sequential")
+    level = fused._sessions[0].get_session_options().graph_optimization_level
+    assert level == ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    expected = [d for d in fused.detect(frame.image) if d.score > 0.5]
+
+    monkeypatch.setattr(ort, "SessionOptions", mod.ExactSessionOptions)
+    exact = Detector(mode="sequential")
+    level = exact._sessions[0].get_session_options().graph_optimization_level
+    assert level == ort.GraphOptimizationLevel.ORT_DISABLE_ALL
+    found = exact.detect(frame.image)
+    assert expected, "the shipped model finds nothing confident on the first frame"
+    for d in expected:  # each confident detection is there, same class, nearly the same box
+        assert any(e.class_name == d.class_name and _iou(e.box, d.box) > 0.8 for e in found), d
