@@ -2,7 +2,7 @@
 """Run any stereoviz command with an INT8 (QDQ) model computed as exact integer arithmetic.
 
 onnxruntime fuses a QDQ model's DequantizeLinear → Conv → QuantizeLinear into integer kernels.
-On x86 CPUs with VNNI (and on ARM) their u8 × s8 sums are exact; on x86 CPUs without it (AVX2
+On x86 CPUs with VNNI their u8 × s8 sums are exact; on x86 CPUs without it (AVX2
 or AVX-512 alone) the U8S8 kernels add pairs of products in 16 bits (``vpmaddubsw``), which
 saturates on full-range 8-bit weights. With graph optimisations off, onnxruntime runs the graph
 as written instead — dequantise, float convolution, quantise — which is what exact integer

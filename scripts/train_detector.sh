@@ -24,6 +24,7 @@ mkdir -p build
 "$PY" -m stereoviz train-detector build/detector_dataset/data.yaml -o build/detector_fp32.onnx \
   --model "$MODEL" --imgsz 512 --export-imgsz 384 512 --epochs "$EPOCHS" --batch 16 --seed 0 \
   --device "$DEVICE" --project build/detector_runs --name yolov8n
-# The shipped file: the INT8 copy, calibrated on training images at the input it runs at.
+# The shipped file: the INT8 copy (7-bit weights, exact on every x86 CPU), calibrated on training
+# images at the input it runs at.
 "$PY" -m stereoviz quantize-detector build/detector_fp32.onnx build/detector_dataset/data.yaml \
   -o stereoviz/assets/detector.onnx --imgsz 384 512 --images 128

@@ -50,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--full-range",
         action="store_true",
         help="8-bit weights instead of the default 7: only for CPUs whose U8S8 sums are exact "
-        "(x86 with VNNI, ARM); x86 CPUs without VNNI saturate on them (docs/detector.md)",
+        "(x86 with VNNI); x86 CPUs without VNNI saturate on them (docs/detector.md)",
     )
     parser.add_argument("--split", default="train", help="dataset split to take (default train)")
 

@@ -207,7 +207,7 @@ def quantize_detector(
     that widen a min/max range), ``minmax`` or ``entropy``. ``reduce_range`` (the default): 7-bit
     weights (−64…64), so that x86 CPUs without VNNI (AVX2 or AVX-512 alone), whose U8S8 kernels
     add pairs of u8 × s8 products in 16 bits (``vpmaddubsw``), cannot saturate; ``False`` uses
-    all 8 bits, for models that will only run where those sums are exact (VNNI, ARM). The
+    all 8 bits, for models that will only run where those sums are exact (x86 with VNNI). The
     output is written atomically.
     """
     try:
