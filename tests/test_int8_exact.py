@@ -38,5 +38,7 @@ def test_sessions_run_unoptimised_and_find_the_same_objects(monkeypatch):
     assert level == ort.GraphOptimizationLevel.ORT_DISABLE_ALL
     found = exact.detect(frame.image)
     assert expected, "the shipped model finds nothing confident on the first frame"
-    for d in expected:  # each confident detection is there, same class, nearly the same box
-        assert any(e.class_name == d.class_name and _iou(e.box, d.box) > 0.8 for e in found), d
+    # Each confident detection is there: same class, IoU > 0.5 (a second, overlapping box of an
+    # object can fall either side of NMS's IoU 0.7 between the two runs).
+    for d in expected:
+        assert any(e.class_name == d.class_name and _iou(e.box, d.box) > 0.5 for e in found), d

@@ -135,8 +135,11 @@ def test_shipped_detector_reads_as_a_fused_yolov8n():
     assert w["model.0.conv.weight"].shape == (16, 3, 3, 3)
     assert w["model.22.dfl.conv.weight"].shape == (1, 16, 1, 1)
     assert "model.22.dfl.conv.bias" not in w
-    # The DFL's fixed weights are 0..15, which INT8 per-channel scales keep to within a step.
-    np.testing.assert_allclose(w["model.22.dfl.conv.weight"].ravel(), np.arange(16), atol=0.07)
+    # The DFL's fixed weights are 0..15, which the shipped file's 7-bit weights (a step of
+    # 15 / 64) keep to within half a step.
+    np.testing.assert_allclose(
+        w["model.22.dfl.conv.weight"].ravel(), np.arange(16), atol=15 / 64 / 2 + 1e-6
+    )
     # Class head: one output channel per class.
     assert w["model.22.cv3.0.2.weight"].shape[0] == len(export.names) == 11
 
