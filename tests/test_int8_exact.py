@@ -6,10 +6,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
 import onnxruntime as ort
 
 from stereoviz.models.detector import Detector
 from stereoviz.models.detector_eval import recording_images
+from stereoviz.pipeline.detection_metrics import box_iou
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchmarks import REPO, load_script  # noqa: E402
@@ -18,10 +20,7 @@ DEFAULT = REPO / "recordings" / "default.mcap"
 
 
 def _iou(a, b) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+    return float(box_iou(np.asarray([a]), np.asarray([b]))[0, 0])
 
 
 def test_sessions_run_unoptimised_and_find_the_same_objects(monkeypatch):
