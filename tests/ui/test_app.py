@@ -105,8 +105,11 @@ def test_play_advances_and_stops_at_the_end(app: ViewerApp) -> None:
     assert app.panel.transport.options[1] == "Pause"
     wait_for(lambda: app.current_index == 19)
     wait_for(lambda: not app._playing)
-    assert app.panel.transport.options[1] == PLAY
-    assert app.panel.time.value == pytest.approx(1.9)
+    # the clock's last tick pauses, then draws frame 19 and moves the slider, all under the
+    # app's lock: take it so the tick has finished (under load, drawing takes a while)
+    with app._lock:
+        assert app.panel.transport.options[1] == PLAY
+        assert app.panel.time.value == pytest.approx(1.9)
 
 
 def test_picker_opens_only_listed_names(app: ViewerApp) -> None:
