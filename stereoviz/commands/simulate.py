@@ -97,6 +97,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="detector dataset: render only images with index %% N == K (run N processes "
         "with --resume into one folder to use N cores)",
     )
+    parser.add_argument(
+        "--variety",
+        type=int,
+        choices=(1, 2),
+        default=2,
+        help="detector dataset: the world generator's version (default 2, wider "
+        "randomisation; 1 renders the datasets of phases 1-12)",
+    )
     parser.add_argument("--list-worlds", action="store_true", help="list shipped worlds and exit")
 
 
@@ -172,6 +180,7 @@ def run(args: argparse.Namespace) -> int:
                 progress=_progress("detector dataset"),
                 resume=args.resume,
                 shard=args.shard,
+                variety=args.variety,
             )
         else:
             n = args.count if args.count is not None else 600

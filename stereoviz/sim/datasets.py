@@ -12,8 +12,10 @@ the shipped or held-out ones).
 
   Domain randomisation: room size, materials and colours (sometimes unrealistic), lights,
   furniture, object classes/sizes/poses/appearance, camera height, pitch/roll jitter and focal
-  length, sensor noise, blur, gain and JPEG quality. Boxes come from the renderer's object ids;
-  objects more than ``max_occlusion`` hidden or smaller than ``min_visible_px`` are not labelled.
+  length, sensor noise, blur, gain and JPEG quality; ``variety`` 2 (the default) widens the
+  worlds' (:mod:`stereoviz.sim.procedural`), 1 renders the datasets of earlier releases.
+  Boxes come from the renderer's object ids; objects more than ``max_occlusion`` hidden or
+  smaller than ``min_visible_px`` are not labelled.
 
 * :func:`make_calibration_table` writes a CSV with one row per object seen in both images of a
   stereo pair rendered with the *true* rig (so rows carry the calibration error the recordings
@@ -45,7 +47,7 @@ from stereoviz.pipeline.transforms import make_transform, quaternion_from_euler
 from stereoviz.sim.catalog import CLASS_NAMES, CLASSES
 from stereoviz.sim.groundtruth import object_boxes
 from stereoviz.sim.imaging import SensorModel, encode_jpeg, expose
-from stereoviz.sim.procedural import View, random_world
+from stereoviz.sim.procedural import VARIETIES, View, random_world
 from stereoviz.sim.render import render_view
 from stereoviz.sim.rig import R_BODY_OPTICAL, CalibrationError, PinholeCamera, RigConfig
 from stereoviz.sim.scene import build_scene
@@ -105,6 +107,7 @@ def make_detector_dataset(
     progress: Progress | None = None,
     resume: bool = False,
     shard: tuple[int, int] = (0, 1),
+    variety: int = 2,
 ) -> DatasetReport:
     """Write ``count`` labelled images of ``image_size`` (w, h) to ``out_dir`` (see the module
     docstring); the focal length varies around a 70° horizontal field of view.
@@ -112,7 +115,8 @@ def make_detector_dataset(
     Image ``i`` depends only on ``seed`` and ``i``, so ``resume`` keeps every image whose label
     file already exists (an interrupted run continues where it stopped, byte-identical to an
     uninterrupted one) and ``shard=(k, n)`` renders only the images with ``i % n == k`` (run
-    ``n`` processes with ``resume`` into one folder to use ``n`` cores)."""
+    ``n`` processes with ``resume`` into one folder to use ``n`` cores). ``variety``: the world
+    generator's version (:data:`stereoviz.sim.procedural.VARIETIES`)."""
     k_shard, n_shard = shard
     if n_shard < 1 or not 0 <= k_shard < n_shard:
         raise ConfigError(f"detector dataset --shard: expected K/N with 0 <= K < N; found {shard}")
@@ -120,9 +124,15 @@ def make_detector_dataset(
         raise ConfigError(f"detector dataset --count: expected >= 1; found {count}")
     if not 0.0 <= val_fraction < 1.0:
         raise ConfigError(f"detector dataset val_fraction: expected 0…1; found {val_fraction}")
+    if variety not in VARIETIES:
+        raise ConfigError(
+            f"detector dataset --variety: expected one of {VARIETIES}; found {variety}"
+        )
     out = Path(out_dir)
     if not resume and out.exists() and any(out.iterdir()):
         raise ConfigError(f"{out}: expected an empty or new folder for the dataset; found files")
+    if resume:
+        _check_resume(out / "dataset.json", seed, variety)
     n_val = int(round(count * val_fraction))
     for split in ("train", "val"):
         (out / "images" / split).mkdir(parents=True, exist_ok=True)
@@ -143,7 +153,7 @@ def make_detector_dataset(
         if i // views_per_world != world_index:
             world_index = i // views_per_world
             wrng = np.random.default_rng([seed, 10, world_index])
-            world, base_view = random_world(wrng, name=f"det{world_index:05d}")
+            world, base_view = random_world(wrng, name=f"det{world_index:05d}", variety=variety)
             scene = build_scene(world)
         assert scene is not None and base_view is not None
         rng = np.random.default_rng([seed, 11, i])
@@ -200,7 +210,8 @@ def make_detector_dataset(
                     instances[CLASS_NAMES[int(line.split()[0])]] += 1
     names = "".join(f"  {i}: {n}\n" for i, n in enumerate(CLASS_NAMES))
     (out / "data.yaml").write_text(
-        f"# stereoviz simulate --dataset detector --count {count} --seed {seed}\n"
+        f"# stereoviz simulate --dataset detector --count {count} --seed {seed} "
+        f"--variety {variety}\n"
         f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnames:\n{names}"
     )
     (out / "dataset.json").write_text(
@@ -208,6 +219,7 @@ def make_detector_dataset(
             {
                 "generator": "stereoviz simulate --dataset detector",
                 "seed": seed,
+                "variety": variety,
                 "count": count,
                 "train": count - n_val,
                 "val": n_val,
@@ -219,6 +231,23 @@ def make_detector_dataset(
         + "\n"
     )
     return DatasetReport("detector", out, count, instances, time.perf_counter() - t0)
+
+
+def _check_resume(meta_path: Path, seed: int, variety: int) -> None:
+    """A resumed folder must hold the same seed and variety (another shard may have written
+    its dataset.json); a folder from before varieties holds variety 1."""
+    if not meta_path.exists():
+        return
+    try:
+        meta = json.loads(meta_path.read_text())
+        found = (int(meta["seed"]), int(meta.get("variety", 1)))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"{meta_path}: expected a stereoviz dataset.json; {exc}") from None
+    if found != (seed, variety):
+        raise ConfigError(
+            f"{meta_path}: --resume expected --seed {seed} --variety {variety}, the folder's "
+            f"images are --seed {found[0]} --variety {found[1]}"
+        )
 
 
 def _split(i: int, count: int, n_val: int) -> str:

@@ -5,6 +5,17 @@ along the walls) with objects placed mostly inside the field of view of a given 
 the views rendered from around that pose contain many labelled objects. Everything is drawn from
 the ``numpy.random.Generator`` passed in: the same generator state gives the same world. The
 shipped worlds (and the held-out evaluation worlds) are never used here.
+
+``variety`` selects the generator's version; a version's worlds never change, so a dataset's
+seed and variety reproduce it:
+
+* 1: the worlds above (the detector datasets of phases 1-12; the calibration table).
+* 2: wider randomisation: each floor material draws its colour from several realistic palettes
+  (grey, beige, terracotta and dark tiles; pale, mid and dark wood; grey, blue, green and red
+  carpet), a quarter of floors and walls any colour; 0-2 pieces of furniture stand free in the
+  room (objects are placed around them, and they hide some); 8-18 objects, the classes the
+  detector finds hardest (the small solids, boxes and glass panes) drawn 2x as often as the
+  plumes and signs.
 """
 
 from __future__ import annotations
@@ -22,11 +33,41 @@ _FLOORS = {
     "concrete": ((0.45, 0.45, 0.45), (0.75, 0.74, 0.72)),
     "carpet": ((0.15, 0.15, 0.2), (0.6, 0.55, 0.5)),
 }
+#: variety 2: each floor material's colour palettes (lo, hi), one picked per world.
+_FLOOR_PALETTES = {
+    "wood": (
+        ((0.35, 0.22, 0.12), (0.75, 0.58, 0.4)),
+        ((0.7, 0.6, 0.45), (0.9, 0.8, 0.65)),
+        ((0.15, 0.09, 0.05), (0.35, 0.22, 0.14)),
+    ),
+    "tiles": (
+        ((0.45, 0.45, 0.45), (0.95, 0.93, 0.88)),
+        ((0.7, 0.63, 0.5), (0.92, 0.86, 0.74)),
+        ((0.45, 0.22, 0.14), (0.75, 0.45, 0.32)),
+        ((0.1, 0.1, 0.11), (0.35, 0.35, 0.37)),
+    ),
+    "concrete": (
+        ((0.45, 0.45, 0.45), (0.75, 0.74, 0.72)),
+        ((0.25, 0.25, 0.26), (0.45, 0.45, 0.45)),
+    ),
+    "carpet": (
+        ((0.15, 0.15, 0.2), (0.6, 0.55, 0.5)),
+        ((0.1, 0.15, 0.35), (0.3, 0.4, 0.6)),
+        ((0.12, 0.3, 0.15), (0.3, 0.5, 0.32)),
+        ((0.35, 0.08, 0.08), (0.6, 0.2, 0.18)),
+    ),
+}
+#: variety 2: how often each class is drawn, relative to the others.
+_CLASS_WEIGHTS = {"smoke": 0.5, "steam": 0.5, "fire": 0.5, "sign": 0.5}
 _WALLS = {
     "paint": ((0.55, 0.55, 0.55), (0.97, 0.96, 0.93)),
     "concrete": ((0.5, 0.5, 0.5), (0.8, 0.8, 0.78)),
     "tiles": ((0.6, 0.6, 0.6), (0.95, 0.95, 0.95)),
 }
+
+
+#: The generator versions :func:`random_world` knows (module docstring).
+VARIETIES = (1, 2)
 
 
 @dataclass(frozen=True)
@@ -59,13 +100,17 @@ def random_world(
     hfov_rad: float = 1.2,
     room_size: tuple[float, float] | None = None,
     name: str = "procedural",
+    variety: int = 1,
 ) -> tuple[World, View]:
     """A random room and a camera view into it (drawn when ``view`` is None).
 
     About 80 % of the objects stand in the view's horizontal field of view (``hfov_rad``) at
     ``depth_range`` metres; the rest anywhere. ``room_size`` (x, y) metres fixes the room's
-    size (centred on the origin). Returns the world and the view.
+    size (centred on the origin). ``variety``: the generator version (module docstring; 2
+    also widens ``n_objects`` to at least 8-18). Returns the world and the view.
     """
+    if variety not in VARIETIES:
+        raise ValueError(f"variety: expected one of {VARIETIES}; found {variety!r}")
     sx, sy = float(rng.uniform(5.0, 12.0)), float(rng.uniform(4.0, 9.0))
     if room_size is not None:
         sx, sy = float(room_size[0]), float(room_size[1])
@@ -76,6 +121,11 @@ def random_world(
         view = View(float(x), float(y), float(rng.uniform(-np.pi, np.pi)))
     floor_mat = str(rng.choice(list(_FLOORS)))
     wall_mat = str(rng.choice(list(_WALLS), p=[0.7, 0.2, 0.1]))
+    wild = 0.15 if variety == 1 else 0.25
+    floor_range = _FLOORS[floor_mat]
+    if variety >= 2:
+        palettes = _FLOOR_PALETTES[floor_mat]
+        floor_range = palettes[int(rng.integers(len(palettes)))]
     data: dict = {
         "format": "stereoviz-world/1",
         "name": name,
@@ -83,10 +133,13 @@ def random_world(
         "room": {"size": [sx, sy], "height": height},
         "floor": {
             "material": floor_mat,
-            "color": _colour(rng, *_FLOORS[floor_mat]),
+            "color": _colour(rng, *floor_range, wild),
             "tile_m": float(rng.uniform(0.6, 2.4)),
         },
-        "wall_material": {"material": wall_mat, "color": _colour(rng, *_WALLS[wall_mat])},
+        "wall_material": {
+            "material": wall_mat,
+            "color": _colour(rng, *_WALLS[wall_mat], wild),
+        },
         "ceiling": (
             {"material": "paint", "color": _colour(rng, (0.8,) * 3, (0.97,) * 3, 0.0)}
             if rng.random() < 0.85
@@ -103,9 +156,16 @@ def random_world(
         },
     }
     placed: list[tuple[float, float, float]] = []  # x, y, radius
+    names = list(classes)
+    weights = None
+    if variety >= 2:
+        data["furniture"] += _free_furniture(rng, view, half, placed)
+        n_objects = (max(n_objects[0], 8), max(n_objects[1], 18))
+        w = np.array([_CLASS_WEIGHTS.get(c, 1.0) for c in names])
+        weights = w / w.sum()
     n = int(rng.integers(n_objects[0], n_objects[1] + 1))
     for _ in range(n):
-        cls = str(rng.choice(list(classes)))
+        cls = str(rng.choice(names, p=weights))
         obj = _object(rng, cls, view, half, placed, depth_range, hfov_rad)
         if obj is not None:
             data["objects"].append(obj)
@@ -165,6 +225,37 @@ def _furniture(rng: np.random.Generator, half: np.ndarray) -> list[dict]:
         if kind == "pillar":
             item["material"] = "concrete"
         out.append(item)
+    return out
+
+
+def _free_furniture(
+    rng: np.random.Generator, view: View, half: np.ndarray, placed: list
+) -> list[dict]:
+    """Variety 2: 0-2 pieces of furniture standing free in the room, any yaw, at least 1 m
+    (plus their size) from the camera; each joins ``placed`` so objects keep clear of it."""
+    sizes = {"table": (1.2, 0.7), "cabinet": (0.8, 0.45), "shelf": (0.9, 0.35), "pillar": (0.4,)}
+    out = []
+    for _ in range(int(rng.integers(0, 3))):
+        kind = str(rng.choice(["table", "cabinet", "shelf", "pillar"], p=[0.4, 0.3, 0.15, 0.15]))
+        radius = 0.5 * float(np.hypot(*sizes[kind])) if kind != "pillar" else 0.2
+        for _ in range(10):
+            x, y = (float(a) for a in rng.uniform(-half + 0.3 + radius, half - 0.3 - radius))
+            if np.hypot(x - view.x, y - view.y) < 1.0 + radius:
+                continue
+            if any(np.hypot(x - px, y - py) < radius + pr + 0.1 for px, py, pr in placed):
+                continue
+            placed.append((x, y, radius))
+            item = {
+                "type": kind,
+                "position": [x, y],
+                "yaw": float(rng.uniform(-np.pi, np.pi)),
+                "material": "concrete"
+                if kind == "pillar"
+                else str(rng.choice(["wood", "paint", "metal", "plastic"])),
+                "color": _colour(rng, (0.2, 0.15, 0.1), (0.8, 0.7, 0.6), 0.3),
+            }
+            out.append(item)
+            break
     return out
 
 

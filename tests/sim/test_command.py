@@ -81,3 +81,18 @@ def test_simulate_a_tiny_world_from_a_file(tmp_path):
         frames = list(rec.frames())
         assert len(frames) == 2
         assert [g.class_name for g in rec.ground_truth()] == ["jug"]
+
+
+@pytest.mark.slow
+def test_detector_dataset_variety_flag(tmp_path, capsys):
+    out = tmp_path / "ds"
+    args = ["simulate", "--dataset", "detector", "-o", str(out), "--count", "1"]
+    assert main([*args, "--variety", "1"]) == 0
+    assert json.loads((out / "dataset.json").read_text())["variety"] == 1
+    assert "wrote" in capsys.readouterr().out
+    assert main([*args, "--resume"]) == 1  # the default, variety 2, into a variety-1 folder
+    err = capsys.readouterr().err
+    assert "--resume expected --seed 0 --variety 2" in err and err.count("\n") == 1
+    with pytest.raises(SystemExit):
+        main([*args, "--variety", "3"])
+    assert "invalid choice: 3" in capsys.readouterr().err

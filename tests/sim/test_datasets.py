@@ -81,6 +81,32 @@ def test_detector_dataset_shards_and_resume_equal_one_run(tmp_path):
         make_detector_dataset(parts, 5, shard=(2, 2))
 
 
+def test_detector_dataset_records_its_variety_and_resume_keeps_it(tmp_path):
+    kw = dict(val_fraction=0.0, image_size=(160, 120), min_visible_px=4, views_per_world=1)
+    one, two = tmp_path / "one", tmp_path / "two"
+    make_detector_dataset(one, 2, seed=3, variety=1, **kw)
+    make_detector_dataset(two, 2, seed=3, **kw)  # the default: variety 2
+    assert json.loads((one / "dataset.json").read_text())["variety"] == 1
+    assert json.loads((two / "dataset.json").read_text())["variety"] == 2
+    assert "--seed 3 --variety 2" in (two / "data.yaml").read_text()
+    img = "images/train/000000.jpg"
+    assert (one / img).read_bytes() != (two / img).read_bytes()  # other worlds
+    with pytest.raises(ConfigError, match=r"dataset\.json: --resume expected --seed 3 --variety 1"):
+        make_detector_dataset(two, 3, seed=3, variety=1, resume=True, **kw)
+    with pytest.raises(ConfigError, match=r"expected --seed 4 --variety 2, the folder's images "):
+        make_detector_dataset(two, 3, seed=4, resume=True, **kw)
+    assert not (two / "labels" / "train" / "000002.txt").exists()  # nothing written
+    rep = make_detector_dataset(two, 3, seed=3, resume=True, **kw)
+    assert rep.count == 3 and (two / "labels" / "train" / "000002.txt").exists()
+    # a folder from before varieties (no "variety" key) holds variety 1
+    meta = json.loads((one / "dataset.json").read_text())
+    del meta["variety"]
+    (one / "dataset.json").write_text(json.dumps(meta))
+    make_detector_dataset(one, 2, seed=3, variety=1, resume=True, **kw)
+    with pytest.raises(ConfigError, match=r"--variety: expected one of \(1, 2\); found 0"):
+        make_detector_dataset(tmp_path / "x", 1, variety=0)
+
+
 def test_calibration_table_obeys_f_b_over_z(tmp_path):
     out = tmp_path / "cal.csv"
     rep = make_calibration_table(out, 4, seed=2, calibration=CalibrationError.none(0.2))
