@@ -233,11 +233,12 @@ def _free_furniture(
 ) -> list[dict]:
     """Variety 2: 0-2 pieces of furniture standing free in the room, any yaw, at least 1 m
     (plus their size) from the camera; each joins ``placed`` so objects keep clear of it."""
-    sizes = {"table": (1.2, 0.7), "cabinet": (0.8, 0.45), "shelf": (0.9, 0.35), "pillar": (0.4,)}
+    # half the footprint's diagonal (the world file's default sizes; a pillar's diameter)
+    radii = {"table": (1.2, 0.7), "cabinet": (0.8, 0.45), "shelf": (0.9, 0.35), "pillar": (0.4, 0)}
     out = []
     for _ in range(int(rng.integers(0, 3))):
         kind = str(rng.choice(["table", "cabinet", "shelf", "pillar"], p=[0.4, 0.3, 0.15, 0.15]))
-        radius = 0.5 * float(np.hypot(*sizes[kind])) if kind != "pillar" else 0.2
+        radius = 0.5 * float(np.hypot(*radii[kind]))
         for _ in range(10):
             x, y = (float(a) for a in rng.uniform(-half + 0.3 + radius, half - 0.3 - radius))
             if np.hypot(x - view.x, y - view.y) < 1.0 + radius:
