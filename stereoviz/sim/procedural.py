@@ -27,13 +27,8 @@ import numpy as np
 from stereoviz.sim.catalog import CLASS_NAMES, CLASSES
 from stereoviz.sim.worlds import World, parse_world
 
-_FLOORS = {
-    "wood": ((0.35, 0.22, 0.12), (0.75, 0.58, 0.4)),
-    "tiles": ((0.45, 0.45, 0.45), (0.95, 0.93, 0.88)),
-    "concrete": ((0.45, 0.45, 0.45), (0.75, 0.74, 0.72)),
-    "carpet": ((0.15, 0.15, 0.2), (0.6, 0.55, 0.5)),
-}
-#: variety 2: each floor material's colour palettes (lo, hi), one picked per world.
+#: Each floor material's colour palettes (lo, hi): variety 1 uses the first, variety 2 picks one
+#: per world.
 _FLOOR_PALETTES = {
     "wood": (
         ((0.35, 0.22, 0.12), (0.75, 0.58, 0.4)),
@@ -57,6 +52,7 @@ _FLOOR_PALETTES = {
         ((0.35, 0.08, 0.08), (0.6, 0.2, 0.18)),
     ),
 }
+_FLOORS = {material: palettes[0] for material, palettes in _FLOOR_PALETTES.items()}
 #: variety 2: how often each class is drawn, relative to the others.
 _CLASS_WEIGHTS = {"smoke": 0.5, "steam": 0.5, "fire": 0.5, "sign": 0.5}
 _WALLS = {
@@ -121,11 +117,10 @@ def random_world(
         view = View(float(x), float(y), float(rng.uniform(-np.pi, np.pi)))
     floor_mat = str(rng.choice(list(_FLOORS)))
     wall_mat = str(rng.choice(list(_WALLS), p=[0.7, 0.2, 0.1]))
-    wild = 0.15 if variety == 1 else 0.25
-    floor_range = _FLOORS[floor_mat]
+    wild, floor_range = 0.15, _FLOORS[floor_mat]
     if variety >= 2:
         palettes = _FLOOR_PALETTES[floor_mat]
-        floor_range = palettes[int(rng.integers(len(palettes)))]
+        wild, floor_range = 0.25, palettes[int(rng.integers(len(palettes)))]
     data: dict = {
         "format": "stereoviz-world/1",
         "name": name,
