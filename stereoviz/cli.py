@@ -31,6 +31,7 @@ COMMANDS: tuple[str, ...] = (
     "calibrate",
     "train_detector",
     "quantize_detector",
+    "average_detector",
 )
 
 

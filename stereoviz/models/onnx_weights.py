@@ -62,11 +62,7 @@ def read_export(path: str | Path) -> ExportWeights:
     names = _check_names(meta["names"], f"{path} metadata") if "names" in meta else {}
     inits = {t.name: t for t in graph.initializer}
     producers = {out: node for node in graph.node for out in node.output}
-    constants = {
-        node.output[0]: node.attribute[0].t
-        for node in graph.node
-        if node.op_type == "Constant" and node.attribute and node.attribute[0].name == "value"
-    }
+    constants = graph_constants(graph)
 
     def tensor(name: str) -> np.ndarray:
         if name in inits:
@@ -82,18 +78,35 @@ def read_export(path: str | Path) -> ExportWeights:
             "(supported: float initialisers and DequantizeLinear of initialisers)"
         )
 
-    out: dict[str, np.ndarray] = {}
+    out = {key: tensor(name).astype(np.float32) for key, name in conv_parameters(graph, path)}
+    return ExportWeights(out, names)
+
+
+def graph_constants(graph: Any) -> dict[str, Any]:
+    """Output name → ``TensorProto`` of each ``Constant`` node of ``graph`` holding a tensor."""
+    return {
+        node.output[0]: node.attribute[0].t
+        for node in graph.node
+        if node.op_type == "Constant" and node.attribute and node.attribute[0].name == "value"
+    }
+
+
+def conv_parameters(graph: Any, path: str | Path) -> list[tuple[str, str]]:
+    """``(key, tensor name)`` of every ``Conv`` node's weight and bias in ``graph`` (an
+    ``onnx.GraphProto``): the fused state-dict key (``model.0.conv.weight``) and the graph
+    tensor that feeds it. Keys as :func:`read_export` describes them."""
     convs = [n for n in graph.node if n.op_type == "Conv"]
     if not convs:
         raise ModelError(f"{path}: has no Conv nodes, so it holds no convolution weights")
+    found: list[tuple[str, str]] = []
     for node in convs:
         prefix = _module_name(node.input[1]) or _scope_name(node.name)
         if not prefix:
             raise ModelError(f"{path}: cannot tell which module Conv node '{node.name}' is")
         for key, name in zip(("weight", "bias"), node.input[1:3], strict=False):
             if name:
-                out[f"{prefix}.{key}"] = tensor(name).astype(np.float32)
-    return ExportWeights(out, names)
+                found.append((f"{prefix}.{key}", name))
+    return found
 
 
 def _dequantize(node: Any, tensor: Any) -> np.ndarray:
