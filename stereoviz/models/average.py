@@ -14,8 +14,6 @@ numpy and onnx only, like :mod:`stereoviz.models.onnx_weights`: no torch, no Ult
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +22,7 @@ import numpy as np
 
 from stereoviz.errors import ConfigError, ModelError
 from stereoviz.models.onnx_weights import conv_parameters, graph_constants, read_export
-from stereoviz.models.quantize import _QUANT_OPS, INSTALL_HINT, _set_metadata
+from stereoviz.models.quantize import _QUANT_OPS, INSTALL_HINT, _set_metadata, save_detector
 
 
 @dataclass(frozen=True)
@@ -154,21 +152,7 @@ def average_exports(
         averaged="weighted mean of the convolution weights of "
         + ", ".join(f"{p.name} ({s:.3g})" for p, s in zip(paths, shares, strict=True)),
     )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    os.close(fd)
-    try:
-        onnx.save(proto, tmp)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    from stereoviz.models.detector import Detector
-
-    try:
-        Detector(out, threads=1, mode="sequential").close()
-    except ModelError as exc:  # pragma: no cover - would be a bug in the writing
-        raise ModelError(f"{out}: the averaged model does not load ({exc})") from None
+    save_detector(proto, out, "averaged")
     return AverageResult(
         path=out,
         template=template,

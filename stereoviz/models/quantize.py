@@ -285,13 +285,7 @@ def quantize_detector(
                 f"{input_size[0]}x{input_size[1]}; head decoding in float"
             ),
         )
-        part = Path(tmp) / out.name
-        onnx.save(q, str(part))
-        os.replace(part, out)
-    try:
-        Detector(out, threads=1, mode="sequential").close()
-    except ModelError as exc:  # pragma: no cover - would be a bug in the conversion
-        raise ModelError(f"{out}: the quantised model does not load ({exc})") from None
+        save_detector(q, out, "quantised")
     return QuantizeResult(
         path=out,
         input_size=(int(input_size[0]), int(input_size[1])),
@@ -302,6 +296,29 @@ def quantize_detector(
         seconds=time.perf_counter() - t0,
         size_bytes=out.stat().st_size,
     )
+
+
+def save_detector(model: Any, out: Path, what: str) -> None:
+    """Write the ONNX ``model`` to ``out`` atomically (a temporary file beside it, then
+    ``os.replace``: readers see the old file or the new one) and check that it loads as a
+    detector (``what``: the kind of model, for the error)."""
+    import onnx
+
+    from stereoviz.models.detector import Detector
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    os.close(fd)
+    try:
+        onnx.save(model, tmp)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    try:
+        Detector(out, threads=1, mode="sequential").close()
+    except ModelError as exc:  # pragma: no cover - would be a bug in the writing
+        raise ModelError(f"{out}: the {what} model does not load ({exc})") from None
 
 
 @contextlib.contextmanager
