@@ -21,7 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from stereoviz.errors import ConfigError, ModelError
-from stereoviz.models.onnx_weights import conv_parameters, graph_constants, read_export
+from stereoviz.models.onnx_weights import (
+    conv_parameters,
+    export_weights,
+    graph_constants,
+    load_export,
+)
 from stereoviz.models.quantize import _QUANT_OPS, INSTALL_HINT, _set_metadata, save_detector
 
 
@@ -67,7 +72,6 @@ def average_exports(
     listing the sources; it is written atomically.
     """
     try:
-        import onnx
         from onnx import numpy_helper
     except ImportError:
         raise ModelError(INSTALL_HINT) from None
@@ -80,7 +84,8 @@ def average_exports(
     if out.suffix != ".onnx":
         raise ConfigError(f"output {out}: expected a .onnx path")
 
-    exports = [read_export(p) for p in paths]
+    loaded = [load_export(p) for p in paths]
+    exports = [export_weights(proto, p) for proto, p in zip(loaded, paths, strict=True)]
     first = exports[0]
     shapes = {k: v.shape for k, v in first.weights.items()}
     for path, exp in zip(paths[1:], exports[1:], strict=True):
@@ -98,11 +103,11 @@ def average_exports(
                 f"{other.get(key, 'missing')} against {shapes.get(key, 'missing')})"
             )
 
-    protos = {}
-    for path in paths:
-        proto = onnx.load(str(path))
-        if not {n.op_type for n in proto.graph.node} & _QUANT_OPS:
-            protos[path] = proto
+    protos = {
+        path: proto
+        for path, proto in zip(paths, loaded, strict=True)
+        if not {n.op_type for n in proto.graph.node} & _QUANT_OPS
+    }
     if not protos:
         raise ModelError(
             "no float export among the models (all are quantised): give at least one float "
@@ -125,7 +130,7 @@ def average_exports(
     written: set[str] = set()
     for key, name in conv_parameters(graph, template):
         target = stored[name] if name in stored else constants.get(name)
-        if target is None:  # pragma: no cover - read_export would have raised
+        if target is None:  # pragma: no cover - export_weights would have raised
             raise ModelError(f"{template}: convolution input '{name}' is not a stored tensor")
         dtype = numpy_helper.to_array(target).dtype
         target.CopyFrom(numpy_helper.from_array(mean[key].astype(dtype), name))

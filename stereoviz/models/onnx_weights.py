@@ -43,20 +43,30 @@ def read_export(path: str | Path) -> ExportWeights:
     the node's scope (``/model.22/cv3.2/cv3.2.2/Conv`` → ``model.22.cv3.2.2``). A convolution
     without a bias (Ultralytics' DFL) has only its weight.
     """
+    return export_weights(load_export(path), path)
+
+
+def load_export(path: str | Path) -> Any:
+    """The ``onnx.ModelProto`` in ``path``, or :class:`ModelError` saying why not."""
     path = Path(path)
     if not path.is_file():
         raise ModelError(f"{path}: not found")
     try:
         import onnx
-        from onnx import numpy_helper
     except ImportError:
         raise ModelError(
             f"{path}: reading ONNX weights needs the onnx package (pip install onnx)"
         ) from None
     try:
-        proto = onnx.load(str(path))
+        return onnx.load(str(path))
     except Exception as exc:  # noqa: BLE001 - onnx raises DecodeError, OSError, ValueError
         raise ModelError(f"{path}: not an ONNX model ({type(exc).__name__}: {exc})") from None
+
+
+def export_weights(proto: Any, path: str | Path) -> ExportWeights:
+    """:func:`read_export` of an already loaded ``proto`` (``path``: for the errors)."""
+    from onnx import numpy_helper
+
     graph = proto.graph
     meta = _parse_metadata({p.key: p.value for p in proto.metadata_props}, path)
     names = _check_names(meta["names"], f"{path} metadata") if "names" in meta else {}
