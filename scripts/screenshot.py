@@ -44,7 +44,7 @@ def main() -> int:
     from playwright.sync_api import sync_playwright
 
     from stereoviz.ui.app import ViewerApp
-    from stereoviz.ui.headless import CHROMIUM, launch_chromium
+    from stereoviz.ui.headless import CHROMIUM, dismiss_notifications, launch_chromium
     from stereoviz.ui.layout import load_layout, shipped_layouts_dir
     from stereoviz.ui.processing import default_pipeline_factory
 
@@ -71,9 +71,7 @@ def main() -> int:
                 page = browser.new_page(viewport={"width": 1280, "height": 800})
                 page.goto(app.url)
                 page.get_by_text("Time (s)").wait_for(timeout=120_000)
-                close = page.locator(".mantine-Notification-closeButton")
-                if close.count():  # "Software WebGL rendering detected" under SwiftShader
-                    close.first.click()
+                dismiss_notifications(page)
                 want = re.compile(rf"t = {args.at:.3f} s")
                 page.get_by_text(want).wait_for(timeout=60_000)
                 time.sleep(args.settle)

@@ -26,3 +26,19 @@ CHROMIUM_ARGS = (
 def launch_chromium(playwright: Any) -> Any:
     """A headless Chromium browser from a started ``sync_playwright()``."""
     return playwright.chromium.launch(executable_path=str(CHROMIUM), args=list(CHROMIUM_ARGS))
+
+
+#: Clicks every notification's close button from inside the page; returns how many there were.
+_DISMISS_JS = """() => {
+  const buttons = [...document.querySelectorAll('.mantine-Notification-closeButton')];
+  buttons.forEach((b) => b.click());
+  return buttons.length;
+}"""
+
+
+def dismiss_notifications(page: Any) -> int:
+    """Close the viewer's open notifications (under SwiftShader viser shows "Software WebGL
+    rendering detected") and return how many were open. The clicks run in the page, without
+    Playwright's wait for a visible, stable element, so a notification that is sliding in or
+    closing by itself never stalls the caller."""
+    return int(page.evaluate(_DISMISS_JS))

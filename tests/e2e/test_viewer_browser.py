@@ -26,7 +26,7 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tests" / "ui"))
 import fakes  # noqa: E402
 
-from stereoviz.ui.headless import CHROMIUM, launch_chromium  # noqa: E402
+from stereoviz.ui.headless import CHROMIUM, dismiss_notifications, launch_chromium  # noqa: E402
 
 ARTIFACTS = REPO / "test-artifacts"
 VIEWPORT = {"width": 1280, "height": 800}
@@ -119,9 +119,7 @@ class Tab:
         )
         self.client = viewer.server.get_clients()[next(iter(new))]
         self.page.get_by_text("Time (s)").wait_for(timeout=60_000)
-        close = self.page.locator(".mantine-Notification-closeButton")
-        if close.count():  # "Software WebGL rendering detected": expected under SwiftShader
-            close.first.click()
+        dismiss_notifications(self.page)
 
     def status(self) -> str:
         return self.page.get_by_text(re.compile(r"frame \d+ / \d+")).inner_text()

@@ -34,6 +34,8 @@ from test_viewer_browser import (  # noqa: E402
     wait_for,
 )
 
+from stereoviz.ui.headless import dismiss_notifications  # noqa: E402
+
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 N_FRAMES = 40
@@ -97,9 +99,7 @@ class ClientTab(Tab):
         )
         self.client = viewer.server.get_clients()[next(iter(new))]
         self.page.get_by_text("Time (s)").wait_for(timeout=60_000)
-        close = self.page.locator(".mantine-Notification-closeButton")
-        if close.count():
-            close.first.dispatch_event("click")
+        dismiss_notifications(self.page)
         self.slider_id = self.page.locator('label:text-is("Time (s)")').get_attribute("for")
         self.thumb = self.page.locator(f'[id="{self.slider_id}"] [role="slider"]')
         self.box = (
