@@ -100,10 +100,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--variety",
         type=int,
-        choices=(1, 2),
+        choices=(1, 2, 3),  # stereoviz.sim.procedural.VARIETIES (imported lazily)
         default=2,
         help="detector dataset: the world generator's version (default 2, wider "
-        "randomisation; 1 renders the datasets of phases 1-12)",
+        "randomisation; 3 wider again; 1 renders the datasets of phases 1-12)",
     )
     parser.add_argument("--list-worlds", action="store_true", help="list shipped worlds and exit")
 

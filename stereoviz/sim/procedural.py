@@ -16,6 +16,11 @@ seed and variety reproduce it:
   room (objects are placed around them, and they hide some); 8-18 objects, the classes the
   detector finds hardest (the small solids, boxes and glass panes) drawn 2x as often as the
   plumes and signs.
+* 3: variety 2, wider again where the detector still misses (the small solids, clutter, objects
+  cut by the image border): 10-22 objects, placed over a 1.5 rad field of view (more of them
+  straddle the image edge, as the camera sees about 1.2 rad), sizes jittered ±20 % instead of
+  ±10 %, floor tiles from 0.3 m, tiled walls half the time tiled finely (0.2-0.6 m), and a wider
+  ambient light range (0.15-0.65).
 """
 
 from __future__ import annotations
@@ -63,7 +68,7 @@ _WALLS = {
 
 
 #: The generator versions :func:`random_world` knows (module docstring).
-VARIETIES = (1, 2)
+VARIETIES = (1, 2, 3)
 
 
 @dataclass(frozen=True)
@@ -103,7 +108,8 @@ def random_world(
     About 80 % of the objects stand in the view's horizontal field of view (``hfov_rad``) at
     ``depth_range`` metres; the rest anywhere. ``room_size`` (x, y) metres fixes the room's
     size (centred on the origin). ``variety``: the generator version (module docstring; 2
-    also widens ``n_objects`` to at least 8-18). Returns the world and the view.
+    also widens ``n_objects`` to at least 8-18, 3 to 10-22 and ``hfov_rad`` to at least 1.5).
+    Returns the world and the view.
     """
     if variety not in VARIETIES:
         raise ValueError(f"variety: expected one of {VARIETIES}; found {variety!r}")
@@ -116,7 +122,8 @@ def random_world(
         x, y = rng.uniform(-half + 0.6, half - 0.6)
         view = View(float(x), float(y), float(rng.uniform(-np.pi, np.pi)))
     floor_mat = str(rng.choice(list(_FLOORS)))
-    wall_mat = str(rng.choice(list(_WALLS), p=[0.7, 0.2, 0.1]))
+    wall_p = [0.5, 0.25, 0.25] if variety >= 3 else [0.7, 0.2, 0.1]
+    wall_mat = str(rng.choice(list(_WALLS), p=wall_p))
     wild, floor_range = 0.15, _FLOORS[floor_mat]
     if variety >= 2:
         palettes = _FLOOR_PALETTES[floor_mat]
@@ -129,7 +136,7 @@ def random_world(
         "floor": {
             "material": floor_mat,
             "color": _colour(rng, *floor_range, wild),
-            "tile_m": float(rng.uniform(0.6, 2.4)),
+            "tile_m": float(rng.uniform(0.3 if variety >= 3 else 0.6, 2.4)),
         },
         "wall_material": {
             "material": wall_mat,
@@ -140,7 +147,7 @@ def random_world(
             if rng.random() < 0.85
             else None
         ),
-        "lighting": _lighting(rng, half, height),
+        "lighting": _lighting(rng, half, height, (0.15, 0.65) if variety >= 3 else (0.2, 0.55)),
         "furniture": _furniture(rng, half),
         "objects": [],
         "path": {
@@ -150,24 +157,32 @@ def random_world(
             ]
         },
     }
+    if variety >= 3 and wall_mat == "tiles" and rng.random() < 0.5:
+        data["wall_material"]["tile_m"] = float(rng.uniform(0.2, 0.6))
     placed: list[tuple[float, float, float]] = []  # x, y, radius
     names = list(classes)
     weights = None
+    jitter = 0.1
     if variety >= 2:
         data["furniture"] += _free_furniture(rng, view, half, placed)
-        n_objects = (max(n_objects[0], 8), max(n_objects[1], 18))
+        low, high = (10, 22) if variety >= 3 else (8, 18)
+        n_objects = (max(n_objects[0], low), max(n_objects[1], high))
         w = np.array([_CLASS_WEIGHTS.get(c, 1.0) for c in names])
         weights = w / w.sum()
+    if variety >= 3:
+        hfov_rad, jitter = max(hfov_rad, 1.5), 0.2
     n = int(rng.integers(n_objects[0], n_objects[1] + 1))
     for _ in range(n):
         cls = str(rng.choice(names, p=weights))
-        obj = _object(rng, cls, view, half, placed, depth_range, hfov_rad)
+        obj = _object(rng, cls, view, half, placed, depth_range, hfov_rad, jitter)
         if obj is not None:
             data["objects"].append(obj)
     return parse_world(data, f"<{name}>"), view
 
 
-def _lighting(rng: np.random.Generator, half: np.ndarray, height: float) -> dict:
+def _lighting(
+    rng: np.random.Generator, half: np.ndarray, height: float, ambient: tuple[float, float]
+) -> dict:
     lights = []
     for i in range(int(rng.integers(1, 4))):
         p = rng.uniform(-half * 0.8, half * 0.8)
@@ -191,7 +206,7 @@ def _lighting(rng: np.random.Generator, half: np.ndarray, height: float) -> dict
                 "shadows": False,
             }
         )
-    return {"ambient": float(rng.uniform(0.2, 0.55)), "lights": lights}
+    return {"ambient": float(rng.uniform(*ambient)), "lights": lights}
 
 
 def _furniture(rng: np.random.Generator, half: np.ndarray) -> list[dict]:
@@ -263,10 +278,14 @@ def _object(
     placed: list,
     depth_range,
     hfov_rad: float,
+    jitter: float,
 ) -> dict | None:
     info = CLASSES[cls]
-    # sizes a little beyond the realistic range, for robustness
-    size = [float(rng.uniform(lo, hi) * rng.uniform(0.9, 1.1)) for lo, hi in info.size_range]
+    # sizes a little beyond the realistic range (± ``jitter``), for robustness
+    size = [
+        float(rng.uniform(lo, hi) * rng.uniform(1 - jitter, 1 + jitter))
+        for lo, hi in info.size_range
+    ]
     radius = 0.5 * max(size[0], size[1] if len(size) == 3 and cls != "sign" else size[0])
     for _ in range(20):
         if rng.random() < 0.8:

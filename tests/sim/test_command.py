@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -94,5 +95,15 @@ def test_detector_dataset_variety_flag(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--resume expected --seed 0 --variety 2" in err and err.count("\n") == 1
     with pytest.raises(SystemExit):
-        main([*args, "--variety", "3"])
-    assert "invalid choice: 3" in capsys.readouterr().err
+        main([*args, "--variety", "4"])
+    assert "invalid choice: 4" in capsys.readouterr().err
+
+
+def test_variety_choices_are_the_generators_versions():
+    from stereoviz.cli import build_parser
+    from stereoviz.sim.procedural import VARIETIES
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    simulate = sub.choices["simulate"]
+    flag = next(a for a in simulate._actions if "--variety" in a.option_strings)
+    assert tuple(flag.choices) == VARIETIES

@@ -103,7 +103,7 @@ def test_detector_dataset_records_its_variety_and_resume_keeps_it(tmp_path):
     del meta["variety"]
     (one / "dataset.json").write_text(json.dumps(meta))
     make_detector_dataset(one, 2, seed=3, variety=1, resume=True, **kw)
-    with pytest.raises(ConfigError, match=r"--variety: expected one of \(1, 2\); found 0"):
+    with pytest.raises(ConfigError, match=r"--variety: expected one of \(1, 2, 3\); found 0"):
         make_detector_dataset(tmp_path / "x", 1, variety=0)
 
 

@@ -31,9 +31,22 @@ def test_variety_1_is_pinned():
     assert (view.x, view.y) != (0.0, 0.0)
 
 
+def test_variety_2_is_pinned():
+    # Measured before variety 3 was added (the phase 13-18 datasets ds3-ds6): variety 3's
+    # draws must not shift variety 2's.
+    world, view = random_world(np.random.default_rng([0, 10, 0]), name="t", variety=2)
+    assert len(world.objects) == 9 and len(world.furniture) == 4
+    assert world.floor.material == "tiles"
+    assert world.floor.color == pytest.approx((0.53, 0.543, 0.491))
+    assert world.floor.tile_m == pytest.approx(0.6365942251086558)
+    assert (view.x, view.y, view.yaw) == pytest.approx((-1.29444159, 0.43291152, -3.00201160))
+    assert world.objects[0].class_name == "smoke"
+    assert world.objects[0].size == pytest.approx((0.4110429093997661, 1.3085713392425498))
+
+
 def test_variety_2_widens_the_worlds():
     one, two = worlds(1), worlds(2)
-    assert VARIETIES == (1, 2)
+    assert VARIETIES == (1, 2, 3)
     n1 = [len(w.objects) for w, _ in one]
     n2 = [len(w.objects) for w, _ in two]
     assert max(n2) <= 18 and np.mean(n2) > np.mean(n1) + 2
@@ -72,6 +85,41 @@ def test_variety_2_draws_hard_classes_twice_as_often():
     assert hard1 / easy1 < 1.3
 
 
+def test_variety_3_widens_variety_2():
+    two, three = worlds(2, 150), worlds(3, 150)
+    n2 = [len(w.objects) for w, _ in two]
+    n3 = [len(w.objects) for w, _ in three]
+    assert max(n3) <= 22 and np.mean(n3) > np.mean(n2) + 1.5
+    # finer floor tiles, finely tiled walls, a wider ambient range
+    assert min(w.floor.tile_m for w, _ in two) >= 0.6
+    assert any(w.floor.tile_m < 0.5 for w, _ in three)
+    assert not any(wall.surface.tile_m for w, _ in two for wall in w.walls)
+    fine = [w for w, _ in three if any(wall.surface.tile_m for wall in w.walls)]
+    assert fine and all(0.2 <= wall.surface.tile_m <= 0.6 for w in fine for wall in w.walls)
+    amb2 = [w.ambient for w, _ in two]
+    amb3 = [w.ambient for w, _ in three]
+    assert min(amb2) >= 0.2 and max(amb2) <= 0.55
+    assert min(amb3) < 0.2 and max(amb3) > 0.55
+
+    # more objects off the camera's axis: bearing from the view, relative to its yaw
+    def bearings(ws):
+        out = []
+        for w, v in ws:
+            for o in w.objects:
+                b = np.arctan2(o.position[1] - v.y, o.position[0] - v.x) - v.yaw
+                out.append(abs((b + np.pi) % (2 * np.pi) - np.pi))
+        return np.array(out)
+
+    b2, b3 = bearings(two), bearings(three)
+    assert np.mean((b3 > 0.6) & (b3 < 0.75)) > np.mean((b2 > 0.6) & (b2 < 0.75)) + 0.02
+
+    # sizes jittered further beyond the catalogue's range (±20 %, not ±10 %)
+    def spread(ws):
+        return np.ptp([o.size[-1] for w, _ in ws for o in w.objects if o.class_name == "bottle"])
+
+    assert spread(three) > spread(two)
+
+
 def test_unknown_variety():
-    with pytest.raises(ValueError, match=r"variety: expected one of \(1, 2\); found 3"):
-        random_world(np.random.default_rng(0), variety=3)
+    with pytest.raises(ValueError, match=r"variety: expected one of \(1, 2, 3\); found 4"):
+        random_world(np.random.default_rng(0), variety=4)
