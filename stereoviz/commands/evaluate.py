@@ -12,8 +12,9 @@ For each method — analytic (fx*B/D from CameraInfo, pinhole size), xgboost (th
 and size models) and refined (NCC sub-pixel disparity through the depth model) — prints per
 range bin of true depth (0-1, 1-2, 2-4, 4-7, 7-12 m): count, depth MAE/MSE, MAE/Z, width and
 height MAE; plus detection recall/precision and the stereo pairing rate, and the issue's
-targets. Counted objects: true box in both images, not cut by the border, occlusion at most
---max-occlusion. Writes depth.png (estimated vs true depth per method) and size_error.png.
+targets. Counted objects: true box in both images, not cut by the border (unless
+--truncated), occlusion at most --max-occlusion. Writes depth.png (estimated vs true depth
+per method) and size_error.png.
 """
 
 
@@ -61,6 +62,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=0.3,
         metavar="F",
         help="count objects at most this hidden in either image (default 0.3)",
+    )
+    parser.add_argument(
+        "--truncated",
+        action="store_true",
+        help="count objects cut by the image border too (their boxes show part of the "
+        "object: depth is scored as usual, size errors grow)",
     )
     parser.add_argument(
         "--iou",
@@ -124,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
         max_occlusion=args.max_occlusion,
         iou_threshold=args.iou,
         progress=progress,
+        include_truncated=args.truncated,
     )
     if tty:
         print(file=sys.stderr)

@@ -25,12 +25,14 @@ import numpy as np
 
 from stereoviz.errors import ConfigError, ModelError
 from stereoviz.models.regressor import DepthModel, ModelWarning, SizeModel
-from stereoviz.pipeline.geometry import estimate_objects, pinhole_size
+from stereoviz.pipeline.geometry import estimate_objects, floor_depth_factor, pinhole_size
 from stereoviz.pipeline.matching import MatchResult, pair_detections
 from stereoviz.pipeline.stereo import (
+    DEFAULT_BORDER_MARGIN_PX,
     StereoRig,
     analytic_depth,
     corner_disparities,
+    edge_disparities,
     refine_disparity,
     to_gray,
 )
@@ -116,6 +118,21 @@ class Estimator:
     Sizes come from :class:`SizeModel` when given, else the pinhole ``w_px·Z/fx``. Depths are
     limited to ``[min_depth_m, max_depth_m]`` through the disparity gates of the pairing.
 
+    ``border_margin_px``: a box column within this many pixels of the image's left or right
+    border (in either image) is cut by it, and Eq. 1 leaves it out: the pair's disparity is the
+    other column's offset, and a box cut on both sides gets no box disparity
+    (:func:`~stereoviz.pipeline.stereo.edge_disparities`). Eq. 1 over a cut column halves the
+    disparity of an object the border cuts and doubles its depth. None: the paper's Eq. 1 for
+    every pair.
+
+    ``max_floor_depth_factor``: with ``fixed_from_camera`` given, an estimate whose front
+    (``depth - width/2``) lies more than this many times as far as the point where its box's
+    bottom edge meets the floor (``z = floor_z`` of the fixed frame) is dropped, with the reason
+    (:func:`~stereoviz.pipeline.geometry.floor_depth_factor`): it would stand under the floor,
+    which a true object on the floor cannot. 2 (the default) is a box bottom a camera height
+    below the floor; such estimates are false detections, or pairs whose disparity is not the
+    object's, and their cylinders would be large lethal patches in the costmap. None: no check.
+
     ``on_rig_mismatch``: what to do when a frame's rig (from its CameraInfo) is not the rig the
     models were fitted for: ``"warn"`` (keep the models, warn once per rig) or ``"fallback"``
     (drop the models for that rig: ``"xgboost"`` becomes ``"refined"`` without models, i.e.
@@ -142,6 +159,9 @@ class Estimator:
         box_disparity_sigma_px: float = 0.5,
         ncc_disparity_sigma_px: float = 0.4,
         on_rig_mismatch: str = "warn",
+        border_margin_px: float | None = DEFAULT_BORDER_MARGIN_PX,
+        max_floor_depth_factor: float | None = 2.0,
+        floor_z: float = 0.0,
     ) -> None:
         if method not in self.METHODS:
             raise ConfigError(f"estimation method: expected one of {self.METHODS}, got {method!r}")
@@ -168,6 +188,15 @@ class Estimator:
         self.box_disparity_sigma_px = box_disparity_sigma_px
         self.ncc_disparity_sigma_px = ncc_disparity_sigma_px
         self.on_rig_mismatch = on_rig_mismatch
+        if border_margin_px is not None and not border_margin_px >= 0:
+            raise ConfigError(f"border_margin_px: expected >= 0 pixels, got {border_margin_px}")
+        self.border_margin_px = border_margin_px
+        if max_floor_depth_factor is not None and not max_floor_depth_factor > 1:
+            raise ConfigError(
+                f"max_floor_depth_factor: expected > 1 (or None), got {max_floor_depth_factor}"
+            )
+        self.max_floor_depth_factor = max_floor_depth_factor
+        self.floor_z = floor_z
         self._checked_rig: StereoRig | None = None
         # What the current rig gets: (method, depth model, size model).
         self._active: tuple[str, DepthModel | None, SizeModel | None] = (
@@ -249,6 +278,9 @@ class Estimator:
         partner: dict[int, tuple[float, float, float, float]] = {}
         reasons: dict[int, str] = {}
         unmatched_right: list[int] = []
+        border: dict[str, float] = {}
+        if self.border_margin_px is not None:
+            border = {"image_width": rig.width, "border_margin_px": self.border_margin_px}
         if right is not None:
             match = pair_detections(
                 left,
@@ -257,12 +289,15 @@ class Estimator:
                 min_disparity_px=d_min,
                 max_disparity_px=d_max,
                 size_ratio_tolerance=self.size_ratio_tolerance,
+                **border,
             )
             li = [i for i, _ in match.pairs]
-            disp = corner_disparities(
-                np.array([left[i].box for i, _ in match.pairs]).reshape(-1, 4),
-                np.array([right[j].box for _, j in match.pairs]).reshape(-1, 4),
-            )
+            lb = np.array([left[i].box for i, _ in match.pairs]).reshape(-1, 4)
+            rb = np.array([right[j].box for _, j in match.pairs]).reshape(-1, 4)
+            if self.border_margin_px is None:
+                disp = corner_disparities(lb, rb)
+            else:
+                disp = edge_disparities(lb, rb, rig.width, margin_px=self.border_margin_px)
             seed = dict(zip(li, disp.tolist(), strict=True))
             partner = {i: right[j].box for i, j in match.pairs}
             reasons = dict(zip(match.unmatched_left, match.reasons_left, strict=True))
@@ -324,23 +359,35 @@ class Estimator:
                 disp[k] = d_eq1[k]
             width, height = _size(size_model, depth, w_px, h_px, rig)
 
-        dets = [left[i] for i in idx]
-        objects = estimate_objects(
-            dets,
-            [partner.get(int(i)) for i in idx],
-            disp,
-            depth,
-            width,
-            height,
-            rig,
-            fixed_from_camera=fixed_from_camera,
-            methods=how,
-        )
-        # estimate_objects skips the same rows: non-finite or non-positive depth or size.
         ok = np.isfinite(depth + width + height) & (depth > 0) & (width > 0) & (height > 0)
         for k, i in enumerate(idx.tolist()):
             if not ok[k]:
                 reasons[i] = f"no valid depth/size (depth {depth[k]:.3g} m, width {width[k]:.3g} m)"
+        limit = self.max_floor_depth_factor
+        if limit is not None and fixed_from_camera is not None and len(idx):
+            with np.errstate(invalid="ignore"):
+                factor = floor_depth_factor(
+                    boxes, depth, width, rig, fixed_from_camera, floor_z=self.floor_z
+                )
+            for k in np.flatnonzero(ok & (factor > limit)).tolist():
+                ok[k] = False
+                z_floor = (depth[k] - width[k] / 2) / factor[k]
+                reasons[int(idx[k])] = (
+                    f"under the floor: estimated {depth[k]:.2f} m away, its box's bottom edge "
+                    f"meets the floor at {z_floor:.2f} m ({factor[k]:.1f}x, limit {limit:g}x)"
+                )
+        keep = np.flatnonzero(ok)
+        objects = estimate_objects(
+            [left[int(idx[k])] for k in keep],
+            [partner.get(int(idx[k])) for k in keep],
+            disp[keep],
+            depth[keep],
+            width[keep],
+            height[keep],
+            rig,
+            fixed_from_camera=fixed_from_camera,
+            methods=[how[k] for k in keep],
+        )
         left_indices = [i for k, i in enumerate(idx.tolist()) if ok[k]]
         unmatched = sorted(set(range(len(left))) - set(left_indices))
         return FrameEstimate(

@@ -3,8 +3,10 @@ truth, scored per range bin for each method — what ``stereoviz evaluate`` prin
 
 Which objects count: those whose true box is in both images, not cut by the image border and at
 most ``max_occlusion`` hidden in either (their boxes show the whole object, so box disparity and
-size are meaningful). Truth: the object's centre in the left optical frame (depth = its z), its
-width across the line of sight and its height (:mod:`stereoviz.models.ground_truth`).
+size are meaningful); ``include_truncated`` counts those cut by the border as well (the depth of
+an object the robot is close to matters; their boxes show part of it, so size errors grow).
+Truth: the object's centre in the left optical frame (depth = its z), its width across the line
+of sight and its height (:mod:`stereoviz.models.ground_truth`).
 
 Detections are matched to true boxes per image (same class, IoU >= ``iou_threshold``, one-to-one
 by ``linear_sum_assignment``). *Recall*: counted objects whose true box a detection matched;
@@ -260,6 +262,7 @@ class EvaluationReport:
     pairing: dict[str, Any]
     false_estimates: dict[str, int]
     bins: Sequence[tuple[float, float]] = RANGE_BINS
+    include_truncated: bool = False
 
     def metrics(self) -> dict[str, list[BinMetrics]]:
         return {m: bin_metrics(*s.columns(), bins=self.bins) for m, s in self.samples.items()}
@@ -292,6 +295,7 @@ class EvaluationReport:
             "frames": self.frames,
             "objects": self.objects,
             "max_occlusion": self.max_occlusion,
+            "include_truncated": self.include_truncated,
             "detection": self.detection,
             "pairing": self.pairing,
             "false_estimates": self.false_estimates,
@@ -313,9 +317,10 @@ class EvaluationReport:
             )
         else:
             lines.append(f"boxes: detector {self.detector}")
+        cut = "cut by the border or not" if self.include_truncated else "not truncated"
         lines.append(
-            f"counted objects: {self.objects} object-frames (true box in both images, not "
-            f"truncated, occlusion <= {self.max_occlusion:g})"
+            f"counted objects: {self.objects} object-frames (true box in both images, {cut}, "
+            f"occlusion <= {self.max_occlusion:g})"
         )
         det = self.detection
         if self.boxes != "gt":
@@ -432,10 +437,16 @@ def evaluate_recording(
     iou_threshold: float = 0.5,
     methods: Sequence[str] = METHODS,
     progress: Callable[[int], None] | None = None,
+    include_truncated: bool = False,
+    estimator_options: dict[str, Any] | None = None,
 ) -> EvaluationReport:
     """Run detection (or take the true boxes, ``boxes="gt"``) and each estimation method on
     every ``every``-th frame of a recording with ground truth (or of several, scored together);
     score against the truth. ``max_frames`` applies per recording.
+
+    ``include_truncated``: count objects cut by the image border too. ``estimator_options``:
+    keyword arguments for every method's :class:`~stereoviz.models.estimator.Estimator` (e.g.
+    ``border_margin_px=None``, to score a configuration).
 
     ``model_dir``: depth/size models (default: the shipped ones); ``detector``: a
     :class:`~stereoviz.models.detector.Detector` (default: the shipped one, when
@@ -459,13 +470,15 @@ def evaluate_recording(
         Recording(p).close()
     depth_model, size_model = load_models(model_dir)
     models = {"depth_model": depth_model, "size_model": size_model}
+    opts = dict(estimator_options or {})
     estimators = {
-        "analytic": Estimator(method="analytic"),
+        "analytic": Estimator(method="analytic", **opts),
         # The rig is checked here once per rig, not by each estimator.
-        "xgboost": Estimator(method="xgboost", on_rig_mismatch="ignore", **models),
+        "xgboost": Estimator(method="xgboost", on_rig_mismatch="ignore", **models, **opts),
         "refined": Estimator(
             method="refined",
             on_rig_mismatch="ignore",
+            **opts,
             # True boxes are integer pixel extents: each edge ±0.5 px uniform, so the Eq. 1
             # disparity (two edge offsets averaged) has σ = 1/√12 px.
             box_disparity_sigma_px=1 / math.sqrt(12) if boxes == "gt" else 0.5,
@@ -504,8 +517,9 @@ def evaluate_recording(
                 continue
             if max(b.occlusion, rb.occlusion) > max_occlusion:
                 continue
-            if is_truncated(b.box, rig.width, rig.height) or is_truncated(
-                rb.box, rig.width, rig.height
+            if not include_truncated and (
+                is_truncated(b.box, rig.width, rig.height)
+                or is_truncated(rb.box, rig.width, rig.height)
             ):
                 continue
             counted.add(b.object_id)
@@ -587,6 +601,7 @@ def evaluate_recording(
         detection=detection,
         pairing=pairing,
         false_estimates=false_est,
+        include_truncated=include_truncated,
     )
 
 

@@ -21,6 +21,7 @@ __all__ = [
     "box_centers",
     "estimate_objects",
     "floor_contact",
+    "floor_depth_factor",
     "object_centers_camera",
     "pinhole_size",
 ]
@@ -77,6 +78,43 @@ def floor_contact(centers: np.ndarray, floor_z: float = 0.0) -> np.ndarray:
     out = np.array(centers, dtype=np.float64)
     out[..., 2] = floor_z
     return out
+
+
+def floor_depth_factor(
+    boxes: np.ndarray,
+    depths: np.ndarray,
+    widths_m: np.ndarray,
+    rig: StereoRig,
+    fixed_from_camera: np.ndarray,
+    floor_z: float = 0.0,
+) -> np.ndarray:
+    """How far behind the floor each object would stand: (N,) float64.
+
+    The ray through the middle of a box's bottom edge (left-image pixels, ``boxes`` (N, 4))
+    meets the floor (``z = floor_z`` of the fixed frame; ``fixed_from_camera``: (4, 4)
+    ``T_fixed_camera``) at depth ``Z_floor`` along the optical axis. An object standing on the
+    floor has its front at or before that point (before it when the image's bottom border cuts
+    the box); the front of an estimate at centre depth ``Z`` and width ``w`` is at ``Z - w/2``.
+    Returns ``(Z - w/2) / Z_floor``: about 1 for a floor-standing object whose box ends at its
+    foot, below 1 for one cut by the bottom border or standing on something, and above 1 by
+    the factor its depth exceeds what its box's row allows (2: the box's bottom edge would lie
+    a camera height below the floor, for a level camera). NaN where the ray does not descend
+    (a bottom edge at or above the horizon constrains nothing).
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    z = np.asarray(depths, dtype=np.float64).reshape(-1)
+    w = np.asarray(widths_m, dtype=np.float64).reshape(-1)
+    t = np.asarray(fixed_from_camera, dtype=np.float64)
+    # Ray directions at unit optical depth, in the fixed frame.
+    rays = np.stack(
+        [((b[:, 0] + b[:, 2]) / 2 - rig.cx) / rig.fx, (b[:, 3] - rig.cy) / rig.fy, np.ones(len(b))],
+        axis=1,
+    )
+    dz = rays @ t[2, :3]
+    height = t[2, 3] - floor_z  # of the camera above the floor
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z_floor = np.where(dz < 0, height / -np.where(dz < 0, dz, -1.0), np.nan)
+        return np.where((dz < 0) & (height > 0), (z - w / 2) / z_floor, np.nan)
 
 
 def estimate_objects(

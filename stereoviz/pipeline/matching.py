@@ -8,6 +8,13 @@ A left box i and a right box j can be the same object only if every gate holds:
   (positive: the object is in front of the rig; bounded: a plausible depth range);
 - widths and heights agree within a factor ``1 + size_ratio_tolerance``.
 
+With ``image_width`` given, the image's left and right borders are taken into account: a box
+column cut by the border (:func:`~stereoviz.pipeline.stereo.border_cut_sides`, in either image)
+is where the image ends, not the object, so the disparity gate uses the other column's offset
+(:func:`~stereoviz.pipeline.stereo.edge_disparities`) and the width gate is skipped (the two
+images see different parts of a cut object); a box cut by both borders has no box disparity and
+pairs with nothing.
+
 Among feasible pairs a cost (row offset and size mismatch, each relative to its tolerance) is
 minimised by one global one-to-one assignment (``scipy.optimize.linear_sum_assignment``), so a
 distractor of the same class cannot steal a box just by coming first. Boxes left over are
@@ -22,6 +29,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from stereoviz.pipeline.stereo import (
+    DEFAULT_BORDER_MARGIN_PX,
+    border_cut_sides,
+    disparity_of_columns,
+)
 from stereoviz.types import Detection
 
 __all__ = ["MatchResult", "pair_detections"]
@@ -87,6 +99,8 @@ def pair_detections(
     min_disparity_px: float = 0.5,
     max_disparity_px: float = 400.0,
     size_ratio_tolerance: float = 0.3,
+    image_width: float | None = None,
+    border_margin_px: float = DEFAULT_BORDER_MARGIN_PX,
 ) -> MatchResult:
     """Pair the detections of a rectified left and right image of one instant.
 
@@ -94,6 +108,8 @@ def pair_detections(
     ``row_tolerance_px``: largest centre-row difference; ``min/max_disparity_px``: the Eq. 1
     disparity range (from the rig's depth range: ``fx*B/Z_max`` … ``fx*B/Z_min``);
     ``size_ratio_tolerance``: largest relative width/height mismatch (0.3: within 30 %).
+    ``image_width`` (pixels): take box columns within ``border_margin_px`` of the left or right
+    border as cut (module docstring); None: every column is the object's (the paper's Eq. 1).
     Everything is vectorised over the (len(left), len(right)) candidate matrix.
     """
     if row_tolerance_px <= 0 or size_ratio_tolerance <= 0:
@@ -120,15 +136,26 @@ def pair_detections(
     ok_class = lc[:, None] == rc[None, :]
     dy = np.abs((lb[:, None, 1] + lb[:, None, 3]) - (rb[None, :, 1] + rb[None, :, 3])) / 2
     ok_row = dy <= row_tolerance_px
-    # Eq. 1 reduces to the shift of the centre column: ((dx1 + dx2) * 2) / 4.
-    disp = ((lb[:, None, 0] + lb[:, None, 2]) - (rb[None, :, 0] + rb[None, :, 2])) / 2
-    ok_disp = (disp >= min_disparity_px) & (disp <= max_disparity_px)
+    dx1 = lb[:, None, 0] - rb[None, :, 0]
+    dx2 = lb[:, None, 2] - rb[None, :, 2]
+    if image_width is None:
+        cut1 = cut2 = np.zeros((n, m), dtype=bool)
+    else:
+        lcut = border_cut_sides(lb, image_width, border_margin_px)
+        rcut = border_cut_sides(rb, image_width, border_margin_px)
+        cut1 = lcut[:, None, 0] | rcut[None, :, 0]
+        cut2 = lcut[:, None, 1] | rcut[None, :, 1]
+    # Eq. 1 (the shift of the centre column), or the uncut column's shift; NaN fails the gate.
+    disp = disparity_of_columns(dx1, dx2, cut1, cut2)
+    with np.errstate(invalid="ignore"):
+        ok_disp = (disp >= min_disparity_px) & (disp <= max_disparity_px)
     eps = 1e-9
     lw = np.maximum(lb[:, 2] - lb[:, 0], eps)
     lh = np.maximum(lb[:, 3] - lb[:, 1], eps)
     rw = np.maximum(rb[:, 2] - rb[:, 0], eps)
     rh = np.maximum(rb[:, 3] - rb[:, 1], eps)
-    log_w = np.abs(np.log(lw[:, None] / rw[None, :]))
+    # A cut object's two boxes cover different parts of it: their widths are not compared.
+    log_w = np.where(cut1 | cut2, 0.0, np.abs(np.log(lw[:, None] / rw[None, :])))
     log_h = np.abs(np.log(lh[:, None] / rh[None, :]))
     log_tol = np.log1p(size_ratio_tolerance)
     ok_size = (log_w <= log_tol + 1e-12) & (log_h <= log_tol + 1e-12)
@@ -144,6 +171,11 @@ def pair_detections(
     unmatched_l = [i for i in range(n) if i not in matched_l]
     unmatched_r = [j for j in range(m) if j not in matched_r]
     why_l = _reasons(ok_class, ok_row, ok_disp, ok_size, axis=1)
+    if image_width is not None:
+        for i in np.flatnonzero(lcut.all(axis=1)):
+            if i in matched_l:
+                continue
+            why_l[i] = "cut by both image borders: its box gives no disparity"
     why_r = _reasons(ok_class, ok_row, ok_disp, ok_size, axis=0)
     return MatchResult(
         pairs=pairs,

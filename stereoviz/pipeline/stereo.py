@@ -19,10 +19,14 @@ from stereoviz.errors import RecordingError
 from stereoviz.types import CameraInfo
 
 __all__ = [
+    "DEFAULT_BORDER_MARGIN_PX",
     "StereoRig",
     "analytic_depth",
+    "border_cut_sides",
     "corner_disparities",
     "corner_disparity",
+    "disparity_of_columns",
+    "edge_disparities",
     "polynomial_features",
     "refine_disparity",
     "to_gray",
@@ -129,6 +133,58 @@ def corner_disparities(left_boxes: np.ndarray, right_boxes: np.ndarray) -> np.nd
     corners_l = lb[:, [0, 2, 0, 2]]  # x of tl, tr, bl, br
     corners_r = rb[:, [0, 2, 0, 2]]
     return np.mean(corners_l - corners_r, axis=1)
+
+
+#: How close (pixels) a box's vertical edge may come to the image's left or right border before
+#: it counts as cut by it. Detected boxes of objects the border cuts end a few pixels short of it
+#: (the regression does not reach the clip): 636 of 640 is common.
+DEFAULT_BORDER_MARGIN_PX = 8.0
+
+
+def border_cut_sides(boxes: np.ndarray, image_width: float, margin_px: float) -> np.ndarray:
+    """(N, 2) bool for (N, 4) boxes (x1, y1, x2, y2): whether the left edge ``x1`` lies within
+    ``margin_px`` of the image's left border (column 0), and whether ``x2`` lies within it of
+    the right border (``image_width``). A cut edge is the border's column, not the object's."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    return np.stack([b[:, 0] <= margin_px, b[:, 2] >= image_width - margin_px], axis=1)
+
+
+def edge_disparities(
+    left_boxes: np.ndarray,
+    right_boxes: np.ndarray,
+    image_width: float,
+    *,
+    margin_px: float = DEFAULT_BORDER_MARGIN_PX,
+) -> np.ndarray:
+    """Eq. 1 for N pairs, with the image border in mind: (N,) float64 pixels.
+
+    Eq. 1 averages the offsets of the box's left column (corners tl, bl) and right column (tr,
+    br). A column cut by the image border (:func:`border_cut_sides`, in either image) is where
+    the image ends, not where the object does: an object cut by the right border has ``x2 =
+    width`` in both images, an offset of 0, and Eq. 1 halves its disparity (doubles its depth).
+    So a pair whose left or right column is cut in either image gets the other column's offset
+    alone (both of its corners), and a pair cut on both sides gets NaN (its boxes carry no
+    disparity). Pairs cut on neither side get exactly :func:`corner_disparities`.
+    """
+    lb = np.asarray(left_boxes, dtype=np.float64).reshape(-1, 4)
+    rb = np.asarray(right_boxes, dtype=np.float64).reshape(-1, 4)
+    if lb.shape != rb.shape:
+        raise ValueError(f"boxes: expected equal (N, 4) shapes, got {lb.shape} and {rb.shape}")
+    cut = border_cut_sides(lb, image_width, margin_px)
+    cut |= border_cut_sides(rb, image_width, margin_px)
+    dx1, dx2 = lb[:, 0] - rb[:, 0], lb[:, 2] - rb[:, 2]
+    return disparity_of_columns(dx1, dx2, cut[:, 0], cut[:, 1])
+
+
+def disparity_of_columns(
+    dx1: np.ndarray, dx2: np.ndarray, cut1: np.ndarray, cut2: np.ndarray
+) -> np.ndarray:
+    """Eq. 1 from the offsets of the box's left and right columns (``dx1``, ``dx2``, any equal
+    shapes) with the columns cut by the border (``cut1``, ``cut2``) left out: the mean of the
+    four corners' offsets where neither is cut, the uncut column's offset where one is, NaN
+    where both are."""
+    both = 0.25 * (dx1 + dx2 + dx1 + dx2)  # tl, tr, bl, br
+    return np.where(cut1 & cut2, np.nan, np.where(cut1, dx2, np.where(cut2, dx1, both)))
 
 
 def analytic_depth(disparity: float | np.ndarray, fx: float, baseline_m: float) -> np.ndarray:

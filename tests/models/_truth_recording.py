@@ -5,7 +5,10 @@ fx = 100 px, B = 0.2 m (analytic Z = 20 / D), the robot standing at odom x = 1. 
   D = 5 px;
 - 2 ``book`` (box 0.2 x 0.04 x 0.25 m) 2 m ahead, 1 m right: D = 10 px, occlusion 0.1 left /
   0.5 right;
-- 3 ``jug`` in the left image only, cut by its left border.
+- 3 ``jug`` in the left image only, cut by its left border;
+- with ``with_cut_object``: 4 ``box`` (0.04 x 0.6 x 0.4 m) 2 m ahead, cut by the right border
+  in both images: boxes (120, 50, 160, 70) / (110, 50, 160, 70), its left column 10 px apart
+  (Z = 2 m; Eq. 1 over both columns gives 5 px, 4 m).
 
 Test modules import it after putting this folder on ``sys.path`` (the test folders are not
 packages).
@@ -31,7 +34,9 @@ def _box(oid, cls, box, occ=0.0):
     return BoxAnnotation(oid, cls, tuple(float(v) for v in box), occ)
 
 
-def write_truth_recording(path, n_frames: int = 2, with_truth: bool = True):
+def write_truth_recording(
+    path, n_frames: int = 2, with_truth: bool = True, with_cut_object: bool = False
+):
     """A 160 x 120 recording (fx 100, B 0.2) with the robot at odom x = 1 and two objects:
     a bottle 4 m ahead (boxes 5 px apart) and a book 2 m ahead, 1 m right (10 px apart)."""
     lt = CameraInfo(0, "camera_left_optical", 160, 120, "plumb_bob", np.zeros(5),
@@ -55,6 +60,13 @@ def write_truth_recording(path, n_frames: int = 2, with_truth: bool = True):
     left_boxes = [_box(1, "bottle", (70, 40, 74, 70)), _box(2, "book", (120, 45, 126, 60), 0.1),
                   _box(3, "jug", (0, 50, 10, 60))]  # fmt: skip
     right_boxes = [_box(1, "bottle", (65, 40, 69, 70)), _box(2, "book", (110, 45, 116, 60), 0.5)]
+    if with_cut_object:
+        # Left edge at u = 120, 2 m away: x = 0.81 m in the optical frame; centre 0.3 m further.
+        objects.append(GroundTruthObject(4, "box", "odom", np.array([3.1, 0.1 - 1.11, 0.49]),
+                                         quaternion_from_yaw(0), np.array([0.04, 0.6, 0.4]),
+                                         "box"))  # fmt: skip
+        left_boxes.append(_box(4, "box", (120, 50, 160, 70)))
+        right_boxes.append(_box(4, "box", (110, 50, 160, 70)))
     img = np.zeros((120, 160, 3), dtype=np.uint8)
     with RecordingWriter(path) as w:
         w.write("/tf_static", enc.TF_MESSAGE, enc.encode_tf(static), T0)

@@ -120,6 +120,53 @@ def test_xgboost_estimates_with_tf(depth_model, size_model):
     assert obj.position_odom[2] == pytest.approx(0.5)
 
 
+def test_a_pair_cut_by_the_border_gets_the_uncut_columns_disparity():
+    # D = 50 px (Z = 2 m), cut by the right border: the left box is 140 px wide, the right one
+    # 190 px. Eq. 1 over both columns would give 25 px (4 m), and the widths fail the size gate.
+    left = [Detection(0, "pane", 0.9, (500.0, 190.0, 640.0, 290.0))]
+    right = [Detection(0, "pane", 0.9, (450.0, 190.0, 640.0, 290.0))]
+    (obj,) = Estimator(method="analytic").estimate(left, right, LEFT_INFO, RIGHT_INFO).objects
+    assert (obj.disparity_px, obj.depth_m, obj.width_m) == (50.0, 2.0, 140 * 2.0 / 500)
+    plain = Estimator(method="analytic", border_margin_px=None)
+    out = plain.estimate(left, right, LEFT_INFO, RIGHT_INFO)
+    assert out.objects == [] and out.reasons_left == ["no same-class box of similar size"]
+    with pytest.raises(ConfigError, match="border_margin_px"):
+        Estimator(method="analytic", border_margin_px=-1)
+
+
+def test_an_estimate_under_the_floor_is_dropped_with_its_reason():
+    t_odom_cam = make_transform([0, 0, 0.5], np.array([-0.5, 0.5, -0.5, 0.5]))  # 0.5 m up, level
+    # A: D = 20 px (5 m), its foot (row 290) meets the floor at 0.5 / (50 / 500) = 5 m: kept.
+    # B: D = 10 px (10 m), 2 m wide, but its bottom edge (row 480) meets the floor at
+    # 0.5 / (240 / 500) = 1.04 m: its front (9 m) would be 8.6 times as far — dropped.
+    left = [person(420), Detection(1, "box", 0.5, (100.0, 400.0, 200.0, 480.0))]
+    right = [person(400), Detection(1, "box", 0.5, (90.0, 400.0, 190.0, 480.0))]
+    est = Estimator(method="analytic")
+    out = est.estimate(left, right, LEFT_INFO, RIGHT_INFO, fixed_from_camera=t_odom_cam)
+    assert [o.class_name for o in out.objects] == ["person"] and out.left_indices == [0]
+    assert out.unmatched_left == [1]
+    assert out.reasons_left == [
+        "under the floor: estimated 10.00 m away, its box's bottom edge meets the floor at "
+        "1.04 m (8.6x, limit 2x)"
+    ]
+    # Without TF (no floor to check against), or with the check off, both are kept.
+    assert len(est.estimate(left, right, LEFT_INFO, RIGHT_INFO).objects) == 2
+    off = Estimator(method="analytic", max_floor_depth_factor=None)
+    assert (
+        len(off.estimate(left, right, LEFT_INFO, RIGHT_INFO, fixed_from_camera=t_odom_cam).objects)
+        == 2
+    )
+    loose = Estimator(method="analytic", max_floor_depth_factor=9.0)
+    assert (
+        len(
+            loose.estimate(left, right, LEFT_INFO, RIGHT_INFO, fixed_from_camera=t_odom_cam).objects
+        )
+        == 2
+    )
+    with pytest.raises(ConfigError, match="max_floor_depth_factor"):
+        Estimator(method="analytic", max_floor_depth_factor=1.0)
+
+
 def test_fuse_front_and_box():
     zf, zb = np.array([4.0, 4.0, 4.0, 4.0, 4.0]), np.array([4.1, 4.1, 4.1, 3.0, 4.05])
     sigma = np.array([1e-4, 100.0, 0.05, 0.05, 0.02])

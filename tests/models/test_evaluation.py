@@ -165,6 +165,31 @@ def test_evaluate_with_true_boxes(truth_recording, exact_models):
     assert doc["classes"]["bottle"]["xgboost"]["count"] == 3
 
 
+def test_evaluate_counts_objects_cut_by_the_border_on_request(tmp_path, exact_models):
+    rec = write_truth_recording(tmp_path / "cut.mcap", n_frames=2, with_cut_object=True)
+    rep = evaluate_recording(rec, model_dir=exact_models, boxes="gt", methods=("analytic",))
+    assert rep.objects == 2 and not rep.include_truncated  # the bottle in each frame
+    rep = evaluate_recording(
+        rec, model_dir=exact_models, boxes="gt", methods=("analytic",), include_truncated=True
+    )
+    assert rep.objects == 4 and rep.to_dict()["include_truncated"] is True
+    assert "cut by the border or not" in rep.format()
+    tz, ez = rep.samples["analytic"].columns()[:2]
+    # The cut box: 20 / 10 px = 2 m from its uncut column, its true depth.
+    np.testing.assert_allclose(np.sort(ez), [2.0, 2.0, 4.0, 4.0])
+    np.testing.assert_allclose(np.sort(tz), [2.0, 2.0, 4.0, 4.0], atol=1e-9)
+    # The paper's Eq. 1 over both columns: 5 px, 4 m.
+    plain = evaluate_recording(
+        rec,
+        model_dir=exact_models,
+        boxes="gt",
+        methods=("analytic",),
+        include_truncated=True,
+        estimator_options={"border_margin_px": None},
+    )
+    np.testing.assert_allclose(np.sort(plain.samples["analytic"].columns()[1]), [4.0] * 4)
+
+
 class FakeDetector:
     """Left: the bottle 1 px off (IoU 0.6), the book, and a phantom; right: the bottle only."""
 

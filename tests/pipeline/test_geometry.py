@@ -10,6 +10,7 @@ from stereoviz.pipeline.geometry import (
     box_centers,
     estimate_objects,
     floor_contact,
+    floor_depth_factor,
     object_centers_camera,
     pinhole_size,
 )
@@ -92,3 +93,38 @@ def test_estimate_objects_without_tf_and_input_checks():
     assert estimate_objects([], [], [], [], [], [], RIG) == []
     with pytest.raises(ValueError, match=r"expected 1 values per input, got right_boxes 2"):
         estimate_objects(dets, [None, None], [20.0], [5.0], [0.4], [1.0], RIG)
+
+
+def test_floor_depth_factor_level_camera():
+    # Camera 0.5 m up, level, fy = 400: a bottom edge 40 rows below the centre row descends
+    # 0.1 m per metre of depth and meets the floor at Z = 5 m.
+    boxes = np.array(
+        [
+            [300, 200, 340, 280],  # foot at 5 m; front of a 6 m, 0.4 m wide estimate at 5.8 m
+            [300, 400, 400, 480],  # 240 rows down: floor at 0.5 / 0.6 = 0.8333 m
+            [300, 100, 340, 240],  # bottom edge on the horizon: no constraint
+            [300, 100, 340, 200],  # above it
+        ],
+        dtype=float,
+    )
+    f = floor_depth_factor(boxes, [6.0, 3.0, 4.0, 4.0], [0.4, 1.0, 0.2, 0.2], RIG, T_ODOM_CAM)
+    assert f[0] == pytest.approx(5.8 / 5.0)
+    assert f[1] == pytest.approx(2.5 / (0.5 / 0.6))
+    assert np.isnan(f[2:]).all()
+    # The floor 0.25 m up halves the camera's height above it, and the floor's distance.
+    f = floor_depth_factor(boxes[:1], [6.0], [0.4], RIG, T_ODOM_CAM, floor_z=0.25)
+    assert f[0] == pytest.approx(5.8 / 2.5)
+    # A camera under the floor constrains nothing.
+    assert np.isnan(floor_depth_factor(boxes[:1], [6.0], [0.4], RIG, T_ODOM_CAM, floor_z=1.0))[0]
+
+
+def test_floor_depth_factor_pitched_camera():
+    # Pitched 45° down, 0.5 m up: the centre row meets the floor 0.5·√2 m along the optical
+    # axis. Columns of the rotation: the optical x, y (down the image) and z axes in odom.
+    c = s = np.sqrt(0.5)
+    rot = np.array([[0.0, -s, c], [-1.0, 0.0, 0.0], [0.0, -c, -s]])
+    t = make_transform([0.0, 0.0, 0.5], rot)
+    f = floor_depth_factor(
+        np.array([[300, 200, 340, 240.0]]), [2 * 0.5 * np.sqrt(2)], [0.0], RIG, t
+    )
+    assert f[0] == pytest.approx(2.0)

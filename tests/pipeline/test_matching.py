@@ -97,3 +97,34 @@ def test_parameter_validation():
         pair_detections([], [], row_tolerance_px=0)
     with pytest.raises(ValueError, match=r"disparity range: expected min < max, got \[5, 5\]"):
         pair_detections([], [], min_disparity_px=5, max_disparity_px=5)
+
+
+def box_det(box, cls: int = 0, name: str = "glass_pane"):
+    return Detection(cls, name, 0.9, tuple(float(v) for v in box))
+
+
+def test_border_cut_pairs_use_the_uncut_column_and_skip_the_width_gate():
+    # A pane 60 px of disparity away, cut by the right border: its left box is 140 px wide,
+    # the right one 200 px (the right camera sees more of it). Without the border, the centre
+    # column shift (30 px) passes the disparity gate, but the widths (ratio 1.43) do not.
+    left = [box_det((500, 100, 640, 400))]
+    right = [box_det((440, 101, 640, 401))]
+    plain = pair_detections(left, right, min_disparity_px=40, max_disparity_px=100)
+    assert plain.pairs == []
+    assert plain.reasons_left == ["no same-class box at a plausible disparity"]
+    m = pair_detections(left, right, min_disparity_px=40, max_disparity_px=100, image_width=640)
+    assert m.pairs == [(0, 0)]
+    assert m.costs == pytest.approx([1 / 8])  # 1 px row offset, widths not compared
+
+
+def test_border_cut_on_both_sides_pairs_with_nothing():
+    left = [box_det((0, 0, 640, 480)), box_det((300, 200, 340, 280))]
+    right = [box_det((0, 2, 640, 478)), box_det((290, 200, 330, 280))]
+    m = pair_detections(left, right, image_width=640)
+    assert m.pairs == [(1, 1)]
+    assert m.unmatched_left == [0] and m.unmatched_right == [0]
+    assert m.reasons_left == ["cut by both image borders: its box gives no disparity"]
+    # Without the border: the same pairs, but the reason only names a failed gate.
+    plain = pair_detections(left, right)
+    assert plain.pairs == [(1, 1)]
+    assert plain.reasons_left == ["no same-class box of similar size"]

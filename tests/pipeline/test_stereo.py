@@ -11,8 +11,10 @@ from stereoviz.errors import RecordingError
 from stereoviz.pipeline.stereo import (
     StereoRig,
     analytic_depth,
+    border_cut_sides,
     corner_disparities,
     corner_disparity,
+    edge_disparities,
     polynomial_features,
     refine_disparity,
     to_gray,
@@ -47,6 +49,49 @@ def test_eq1_batched_matches_scalar():
     assert corner_disparities(np.zeros((0, 4)), np.zeros((0, 4))).shape == (0,)
     with pytest.raises(ValueError, match=r"equal \(N, 4\) shapes"):
         corner_disparities(left, right[:1])
+
+
+def test_border_cut_sides_within_margin():
+    boxes = np.array([[8, 0, 300, 10], [8.5, 0, 631.5, 10], [0, 0, 640, 10], [100, 0, 632, 10.0]])
+    np.testing.assert_array_equal(
+        border_cut_sides(boxes, 640, 8.0),
+        [[True, False], [False, False], [True, True], [False, True]],
+    )
+    assert border_cut_sides(np.zeros((0, 4)), 640, 8.0).shape == (0, 2)
+
+
+def test_edge_disparities_leave_cut_columns_out():
+    # An object at D = 60 px whose right part the right border (640) cuts in both images:
+    # Eq. 1 averages 60 (left column) with 640 - 640 = 0 and halves it.
+    left = np.array(
+        [
+            [347, 0, 640, 425],  # cut on the right in both images
+            [37, 0, 279, 434],  # the right image cuts its left column (x1 = 0)
+            [100, 50, 140, 120],  # not cut: Eq. 1 exactly
+            [0, 0, 640, 480],  # cut on both sides: no box disparity
+        ],
+        dtype=float,
+    )
+    right = np.array(
+        [[287, 0, 636, 422], [0, 0, 215, 432], [90, 51, 128, 119], [0, 0, 637, 480]],
+        dtype=float,
+    )
+    assert corner_disparities(left[:1], right[:1])[0] == 32.0
+    d = edge_disparities(left, right, 640)
+    np.testing.assert_array_equal(d[:3], [60.0, 64.0, 11.0])
+    assert np.isnan(d[3])
+    # Uncut pairs agree bit for bit with Eq. 1; a zero margin only takes the exact border.
+    assert (
+        edge_disparities(left[2:3], right[2:3], 640)[0]
+        == corner_disparities(left[2:3], right[2:3])[0]
+    )
+    np.testing.assert_array_equal(edge_disparities(left[:2], right[:2], 640, margin_px=0)[1], 64.0)
+    # 636 is cut within the default 8 px, not within 2 px: then Eq. 1 takes both columns.
+    near = np.array([[347, 0, 630, 425.0]]), np.array([[287, 0, 636, 422.0]])
+    assert edge_disparities(*near, 640)[0] == 60.0
+    assert edge_disparities(*near, 640, margin_px=2)[0] == 27.0
+    with pytest.raises(ValueError, match=r"equal \(N, 4\) shapes"):
+        edge_disparities(left, right[:1], 640)
 
 
 def test_analytic_depth_is_exact_on_synthetic_rig():
