@@ -136,8 +136,10 @@ def corner_disparities(left_boxes: np.ndarray, right_boxes: np.ndarray) -> np.nd
 
 
 #: How close (pixels) a box's vertical edge may come to the image's left or right border before
-#: it counts as cut by it. Detected boxes of objects the border cuts end a few pixels short of it
-#: (the regression does not reach the clip): 636 of 640 is common.
+#: it counts as cut by it. Detected boxes of objects the border cuts often end a few pixels short
+#: of it: with the shipped detector on the shipped and held-out recordings, 8 px takes 98 % of
+#: the cut edges of its boxes (4 px: 94 %) and flags 49 of 6,600 uncut ones, whose objects end
+#: a median 6 px from the border (``scripts/border_distances.py``).
 DEFAULT_BORDER_MARGIN_PX = 8.0
 
 
