@@ -117,6 +117,9 @@ class Perception:
     comparison: Comparison
     notes: list[str]
     timings: dict[str, float]
+    #: Why each of ``unmatched_left`` got no estimate (same order): no stereo partner, under
+    #: the floor, … (empty when the frame was not estimated at all).
+    unmatched_reasons: list[str] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -324,9 +327,11 @@ class FrameProcessor:
             )
             objects, unmatched_left = list(est.objects), list(est.unmatched_left)
             unmatched_right = list(est.unmatched_right)
+            unmatched_reasons = list(est.reasons_left)
         else:
             objects, unmatched_left = [], list(range(len(left_dets)))
             unmatched_right = list(range(len(right_dets)))
+            unmatched_reasons = []
         t2 = time.perf_counter()
         timings["estimate_ms"] = (t2 - t1) * 1e3
 
@@ -391,6 +396,7 @@ class FrameProcessor:
             comparison=comparison,
             notes=notes,
             timings=timings,
+            unmatched_reasons=unmatched_reasons,
         )
 
     def _lidar_points(

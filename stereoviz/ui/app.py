@@ -275,7 +275,9 @@ class ViewerApp:
                 if follow:  # in the same update as the frame it names
                     self._play_t = src.time_of(index)
                     self._set_slider(self._play_t)
-                self.panel.detections.content = detections_markdown(view.estimates)
+                self.panel.detections.content = detections_markdown(
+                    view.estimates, view.unestimated
+                )
                 self.panel.comparison.content = comparison_html(
                     cmp.frame_counts(view),
                     totals,

@@ -70,6 +70,8 @@ class ViewFrame:
     comparison: Any = None
     notes: tuple[str, ...] = ()
     timings: Mapping[str, float] = field(default_factory=dict)
+    #: Left detections without an estimate and why: (detection, reason).
+    unestimated: tuple[tuple[Detection, str], ...] = ()
 
 
 def lidar_points_in_sensor_frame(lidar: LaserScan | PointCloud | None) -> np.ndarray:
@@ -151,6 +153,11 @@ def with_result(
         left_detections=tuple(per.left_detections),
         right_detections=tuple(per.right_detections),
         estimates=tuple(per.estimates),
+        unestimated=tuple(
+            (per.left_detections[i], why)
+            for i, why in zip(per.unmatched_left, per.unmatched_reasons, strict=False)
+            if 0 <= i < len(per.left_detections)
+        ),
         cylinders=tuple(per.cylinders),
         obstacle_points=np.asarray(per.obstacle_points, dtype=np.float32).reshape(-1, 3),
         obstacle_index=np.asarray(per.obstacle_index).reshape(-1),

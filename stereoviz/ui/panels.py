@@ -167,16 +167,23 @@ def comparison_html(
     return "".join(parts)
 
 
-def detections_markdown(estimates: Sequence[Any]) -> str:
-    """One line per stereo estimate: class, confidence, depth, size."""
+def detections_markdown(
+    estimates: Sequence[Any], unestimated: Sequence[tuple[Any, str]] = ()
+) -> str:
+    """One line per stereo estimate: class, confidence, depth, size; then one per left detection
+    without an estimate (``unestimated``: (detection, reason) pairs) saying why."""
     if not estimates:
-        return "_No stereo estimates in this frame._"
-    lines = ["| class | conf | depth | w × h |", "|---|---|---|---|"]
-    for e in estimates:
-        lines.append(
-            f"| {e.class_name} | {e.score:.2f} | {e.depth_m:.2f} m | "
-            f"{e.width_m:.2f} × {e.height_m:.2f} m |"
-        )
+        lines = ["_No stereo estimates in this frame._"]
+    else:
+        lines = ["| class | conf | depth | w × h |", "|---|---|---|---|"]
+        for e in estimates:
+            lines.append(
+                f"| {e.class_name} | {e.score:.2f} | {e.depth_m:.2f} m | "
+                f"{e.width_m:.2f} × {e.height_m:.2f} m |"
+            )
+    if unestimated:
+        lines += ["", "Not estimated:", ""]
+        lines += [f"- {d.class_name} {d.score:.2f}: {why}" for d, why in unestimated]
     return "\n".join(lines)
 
 

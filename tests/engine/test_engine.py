@@ -117,6 +117,23 @@ def test_perceive_places_cylinder_where_pinhole_says() -> None:
     assert np.allclose(per.camera_origin, [1.0, 0.1, 0.5])
 
 
+def test_an_estimate_under_the_floor_makes_no_cylinder_and_says_why() -> None:
+    # The bottle of _processor, plus a false "box" along the bottom edge: D = 10 px (10 m),
+    # 270 px = 5.4 m wide, so its front is 7.3 m away, but its bottom row (480) meets the
+    # floor 0.5 / (240 / 500) = 1.04 m ahead: 7.0 times as far.
+    lbox, rbox = (300.0, 200.0, 340.0, 280.0), (275.0, 200.0, 315.0, 280.0)
+    left = [Detection(0, "bottle", 0.9, lbox), Detection(10, "box", 0.5, (20.0, 396, 290, 480))]
+    right = [Detection(0, "bottle", 0.88, rbox), Detection(10, "box", 0.5, (10.0, 396, 280, 480))]
+    proc = FrameProcessor(
+        detector=ListDetector(left, right), estimator=Estimator(method="analytic"), tf=_tf(1.0)
+    )
+    per = proc.perceive(_frame())
+    assert [e.class_name for e in per.estimates] == ["bottle"] and len(per.cylinders) == 1
+    assert per.unmatched_left == [1]
+    (why,) = per.unmatched_reasons
+    assert why.startswith("under the floor: estimated 10.00 m away") and "(7.0x, limit 2x)" in why
+
+
 def test_perceive_lidar_in_odom() -> None:
     per = _processor(robot_x=1.0).perceive(_frame(scan_range=3.0))
     assert per.lidar_points.shape == (1, 3)  # inf rays are not points (inf_is_valid False)
