@@ -62,7 +62,7 @@ from stereoviz.models.regressor import (
     SizeModel,
     save_models,
 )
-from stereoviz.pipeline.stereo import StereoRig, corner_disparities
+from stereoviz.pipeline.stereo import StereoRig, corner_disparities, edge_disparities
 from stereoviz.types import CameraInfo
 
 __all__ = [
@@ -428,7 +428,10 @@ def samples_from_recording(
     progress: Callable[[int], None] | None = None,
 ) -> CalibrationSamples:
     """Calibration rows from a recording with ground truth: one per object with a true box
-    in both images of a frame (paired by object id), Eq. 1 on the true boxes."""
+    in both images of a frame (paired by object id), Eq. 1 on the true boxes — a box column
+    cut by the image border (within 1 px, as ``truncated`` says) left out, so the rows of
+    truncated objects (kept with ``include_truncated``) have their uncut column's disparity,
+    or none (NaN, dropped) when both are cut."""
     cols: dict[str, list[float]] = {k: [] for k in _SAMPLE_COLUMNS}
     occ: list[float] = []
     trunc: list[bool] = []
@@ -447,7 +450,9 @@ def samples_from_recording(
             truth = tf.truths.get(lb.object_id)
             if rb is None or truth is None or truth.depth_m <= 0:
                 continue
-            d = float(corner_disparities(np.array(lb.box), np.array(rb.box))[0])
+            d = float(
+                edge_disparities(np.array(lb.box), np.array(rb.box), rig.width, margin_px=1.0)[0]
+            )
             cols["disparity_px"].append(d)
             cols["depth_m"].append(truth.depth_m)
             cols["box_w_px"].append(lb.box[2] - lb.box[0])

@@ -212,6 +212,16 @@ def test_samples_from_a_recording_with_ground_truth(tmp_path):
     assert read_rig([path]) == RIG
 
 
+def test_samples_of_a_truncated_object_have_their_uncut_columns_disparity(tmp_path):
+    path = write_truth_recording(tmp_path / "cut.mcap", n_frames=1, with_cut_object=True)
+    s = samples_from_recording(path)
+    assert s.class_name == ("bottle", "book", "box")
+    np.testing.assert_array_equal(s.truncated, [False, False, True])
+    # The box's left column is 10 px apart; its right one is the border in both images.
+    np.testing.assert_allclose(s.disparity_px, [5, 10, 10])
+    np.testing.assert_allclose(s.depth_m, [4.0, 2.0, 2.0], atol=1e-9)
+
+
 def test_recording_without_ground_truth(tmp_path):
     path = write_truth_recording(tmp_path / "plain.mcap", with_truth=False)
     with pytest.raises(RecordingError, match=r"plain.mcap: expected ground truth .* found "
