@@ -129,9 +129,10 @@ class Estimator:
     (``depth - width/2``) lies more than this many times as far as the point where its box's
     bottom edge meets the floor (``z = floor_z`` of the fixed frame) is dropped, with the reason
     (:func:`~stereoviz.pipeline.geometry.floor_depth_factor`): it would stand under the floor,
-    which a true object on the floor cannot. 2 (the default) is a box bottom a camera height
-    below the floor; such estimates are false detections, or pairs whose disparity is not the
-    object's, and their cylinders would be large lethal patches in the costmap. None: no check.
+    which a true object on the floor cannot. 1.75 (the default) is a box bottom 0.75 camera
+    heights below the floor for a level camera; such estimates are false detections, or pairs
+    whose disparity is not the object's (the depth at least 1.75 times too long), and their
+    cylinders would be large lethal patches in the costmap. None: no check.
 
     ``on_rig_mismatch``: what to do when a frame's rig (from its CameraInfo) is not the rig the
     models were fitted for: ``"warn"`` (keep the models, warn once per rig) or ``"fallback"``
@@ -160,7 +161,7 @@ class Estimator:
         ncc_disparity_sigma_px: float = 0.4,
         on_rig_mismatch: str = "warn",
         border_margin_px: float | None = DEFAULT_BORDER_MARGIN_PX,
-        max_floor_depth_factor: float | None = 2.0,
+        max_floor_depth_factor: float | None = 1.75,
         floor_z: float = 0.0,
     ) -> None:
         if method not in self.METHODS:

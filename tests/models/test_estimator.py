@@ -147,7 +147,7 @@ def test_an_estimate_under_the_floor_is_dropped_with_its_reason():
     assert out.unmatched_left == [1]
     assert out.reasons_left == [
         "under the floor: estimated 10.00 m away, its box's bottom edge meets the floor at "
-        "1.04 m (8.6x, limit 2x)"
+        "1.04 m (8.6x, limit 1.75x)"
     ]
     # Without TF (no floor to check against), or with the check off, both are kept.
     assert len(est.estimate(left, right, LEFT_INFO, RIGHT_INFO).objects) == 2
