@@ -274,9 +274,11 @@ def test_process_draws_annotations_on_the_raw_image(tmp_path: Path) -> None:
 
     class CornerBoxes:  # an object near the top-left corner, where the lens bends most
         def detect_pair(self, left, right):  # noqa: ANN001, ANN201
+            # D = 40 px: near enough for a box whose bottom edge is row 350 to stand on the
+            # floor (at 20 px the estimator drops it as standing under the floor).
             return (
                 [Detection(0, "box", 0.9, (60.0, 300.0, 110.0, 350.0))],
-                [Detection(0, "box", 0.9, (40.0, 300.0, 90.0, 350.0))],
+                [Detection(0, "box", 0.9, (20.0, 300.0, 70.0, 350.0))],
             )
 
     out = tmp_path / "out.mcap"
