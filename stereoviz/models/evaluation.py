@@ -471,6 +471,10 @@ def evaluate_recording(
     depth_model, size_model = load_models(model_dir)
     models = {"depth_model": depth_model, "size_model": size_model}
     opts = dict(estimator_options or {})
+    if boxes == "gt":
+        # True boxes reach the border exactly where the image cuts the object (a detector's
+        # fall a few pixels short of it: the estimator's default margin is for those).
+        opts.setdefault("border_margin_px", 1.0)
     estimators = {
         "analytic": Estimator(method="analytic", **opts),
         # The rig is checked here once per rig, not by each estimator.

@@ -131,7 +131,9 @@ def test_an_estimate_under_the_floor_makes_no_cylinder_and_says_why() -> None:
     assert [e.class_name for e in per.estimates] == ["bottle"] and len(per.cylinders) == 1
     assert per.unmatched_left == [1]
     (why,) = per.unmatched_reasons
-    assert why.startswith("under the floor: estimated 10.00 m away") and "(7.0x, limit 1.75x)" in why
+    assert (
+        why.startswith("under the floor: estimated 10.00 m away") and "(7.0x, limit 1.75x)" in why
+    )
 
 
 def test_perceive_lidar_in_odom() -> None:

@@ -190,6 +190,35 @@ def test_evaluate_counts_objects_cut_by_the_border_on_request(tmp_path, exact_mo
     np.testing.assert_allclose(np.sort(plain.samples["analytic"].columns()[1]), [4.0] * 4)
 
 
+def test_true_boxes_get_a_1_px_border_margin(monkeypatch, truth_recording, exact_models):
+    import stereoviz.models.estimator as estimator_module
+
+    seen = []
+
+    class Spy(estimator_module.Estimator):
+        def __init__(self, **kw):
+            seen.append(kw.get("border_margin_px", "default"))
+            super().__init__(**kw)
+
+    monkeypatch.setattr(estimator_module, "Estimator", Spy)
+    evaluate_recording(truth_recording, model_dir=exact_models, boxes="gt", max_frames=1)
+    assert seen == [1.0, 1.0, 1.0]  # one per method: true boxes reach the border exactly
+    seen.clear()
+    evaluate_recording(
+        truth_recording, model_dir=exact_models, detector=FakeDetector(), max_frames=1
+    )
+    assert seen == ["default"] * 3  # detector boxes: the estimator's own margin
+    seen.clear()
+    evaluate_recording(
+        truth_recording,
+        model_dir=exact_models,
+        boxes="gt",
+        max_frames=1,
+        estimator_options={"border_margin_px": None},
+    )
+    assert seen == [None] * 3
+
+
 class FakeDetector:
     """Left: the bottle 1 px off (IoU 0.6), the book, and a phantom; right: the bottle only."""
 
