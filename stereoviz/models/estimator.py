@@ -366,10 +366,9 @@ class Estimator:
                 reasons[i] = f"no valid depth/size (depth {depth[k]:.3g} m, width {width[k]:.3g} m)"
         limit = self.max_floor_depth_factor
         if limit is not None and fixed_from_camera is not None and len(idx):
-            with np.errstate(invalid="ignore"):
-                factor = floor_depth_factor(
-                    boxes, depth, width, rig, fixed_from_camera, floor_z=self.floor_z
-                )
+            factor = floor_depth_factor(
+                boxes, depth, width, rig, fixed_from_camera, floor_z=self.floor_z
+            )
             for k in np.flatnonzero(ok & (factor > limit)).tolist():
                 ok[k] = False
                 z_floor = (depth[k] - width[k] / 2) / factor[k]

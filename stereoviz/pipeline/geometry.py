@@ -110,11 +110,11 @@ def floor_depth_factor(
         [((b[:, 0] + b[:, 2]) / 2 - rig.cx) / rig.fx, (b[:, 3] - rig.cy) / rig.fy, np.ones(len(b))],
         axis=1,
     )
-    dz = rays @ t[2, :3]
+    dz = rays @ t[2, :3]  # height change per metre of optical depth
     height = t[2, 3] - floor_z  # of the camera above the floor
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z_floor = np.where(dz < 0, height / -np.where(dz < 0, dz, -1.0), np.nan)
-        return np.where((dz < 0) & (height > 0), (z - w / 2) / z_floor, np.nan)
+    descends = (dz < 0) & (height > 0)
+    z_floor = height / -np.where(descends, dz, -1.0)  # where the ray reaches the floor
+    return np.where(descends, (z - w / 2) / z_floor, np.nan)
 
 
 def estimate_objects(

@@ -147,8 +147,7 @@ def pair_detections(
         cut2 = lcut[:, None, 1] | rcut[None, :, 1]
     # Eq. 1 (the shift of the centre column), or the uncut column's shift; NaN fails the gate.
     disp = disparity_of_columns(dx1, dx2, cut1, cut2)
-    with np.errstate(invalid="ignore"):
-        ok_disp = (disp >= min_disparity_px) & (disp <= max_disparity_px)
+    ok_disp = (disp >= min_disparity_px) & (disp <= max_disparity_px)
     eps = 1e-9
     lw = np.maximum(lb[:, 2] - lb[:, 0], eps)
     lh = np.maximum(lb[:, 3] - lb[:, 1], eps)
