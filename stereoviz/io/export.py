@@ -33,7 +33,6 @@ import json
 import math
 import os
 import re
-import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +43,7 @@ import numpy as np
 import yaml
 
 from stereoviz.errors import ConfigError
+from stereoviz.files import mkstemp_beside
 from stereoviz.pipeline.costmap import (
     COST_TRANSLATION_TABLE,
     FREE_SPACE,
@@ -99,11 +99,8 @@ def _atomic(path: str | os.PathLike[str], write: Callable[[Path], None]) -> Path
     target.parent.mkdir(parents=True, exist_ok=True)
     # Same directory (same file system: os.replace is atomic), same suffix (open3d and
     # np.save choose the format by it), hidden name so a half-written file is not mistaken.
-    fd, tmp_name = tempfile.mkstemp(
-        dir=target.parent, prefix=f".{target.name}.", suffix=f".tmp{target.suffix}"
-    )
+    fd, tmp = mkstemp_beside(target, suffix=f".tmp{target.suffix}")
     os.close(fd)
-    tmp = Path(tmp_name)
     try:
         write(tmp)
         with open(tmp, "rb+") as f:

@@ -14,7 +14,6 @@ exists under ``path`` and an existing file is never replaced by a broken one.
 from __future__ import annotations
 
 import os
-import tempfile
 import weakref
 from collections.abc import Mapping, Sequence
 from importlib.metadata import PackageNotFoundError, version
@@ -26,6 +25,7 @@ from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 
 from stereoviz.errors import ConfigError, RecordingError
+from stereoviz.files import mkstemp_beside
 from stereoviz.io import ros_encode
 from stereoviz.io.cdr_encode import MessageEncoder
 from stereoviz.io.msgdefs import normalize_type_name, schema_text
@@ -36,9 +36,6 @@ _COMPRESSION = {
     "lz4": CompressionType.LZ4,
     "none": CompressionType.NONE,
 }
-
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 METADATA_NAME = "stereoviz"
 """Name of the MCAP Metadata record holding the ``metadata`` passed to the writer."""
@@ -110,7 +107,8 @@ class RecordingWriter:
         if not directory.is_dir():
             raise RecordingError(f"{self.path}: directory {directory} does not exist")
         try:
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".part", dir=directory)
+            fd, tmp_path = mkstemp_beside(self.path, suffix=".part")
+            tmp = str(tmp_path)
         except OSError as err:
             raise RecordingError(
                 f"{self.path}: cannot create a file in {directory}: {err.strerror}"
@@ -322,8 +320,6 @@ class RecordingWriter:
             self._fh.flush()
             os.fsync(self._fh.fileno())
             self._fh.close()
-            # mkstemp creates 0600; give the recording the permissions a plain open() would.
-            os.chmod(self._tmp_path, 0o666 & ~_UMASK)
             os.replace(self._tmp_path, self.path)
         except BaseException as err:
             self._finalizer()

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from stereoviz.errors import ConfigError, ModelError
+from stereoviz.files import mkstemp_beside
 from stereoviz.models.detector_eval import IMAGE_SUFFIXES, _dataset_yaml, _rgb, _split_images
 
 METHODS: tuple[str, ...] = ("percentile", "minmax", "entropy")
@@ -307,7 +308,7 @@ def save_detector(model: Any, out: Path, what: str) -> None:
     from stereoviz.models.detector import Detector
 
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    fd, tmp = mkstemp_beside(out)
     os.close(fd)
     try:
         onnx.save(model, tmp)

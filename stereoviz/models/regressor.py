@@ -43,7 +43,6 @@ import datetime as _dt
 import json
 import os
 import shutil
-import tempfile
 import warnings
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -54,6 +53,7 @@ import numpy as np
 import xgboost as xgb
 
 from stereoviz.errors import ConfigError, ModelError
+from stereoviz.files import mkstemp_beside
 from stereoviz.models.trees import CompiledTrees, compile_booster
 from stereoviz.pipeline.stereo import StereoRig, polynomial_features
 
@@ -518,11 +518,9 @@ class SizeModel(_BoostedModel):
 def _temp_beside(target: Path, tag: str) -> Path:
     """An empty, hidden, uniquely named file in ``target``'s folder (same file system, so
     ``os.replace`` onto ``target`` is atomic), ending in ``.json`` as XGBoost needs."""
-    fd, name = tempfile.mkstemp(
-        dir=target.parent, prefix=f".{target.name}.", suffix=f".{tag}{target.suffix}"
-    )
+    fd, path = mkstemp_beside(target, suffix=f".{tag}{target.suffix}")
     os.close(fd)
-    return Path(name)
+    return path
 
 
 def _fsync_file(path: Path) -> None:
